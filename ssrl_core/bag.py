@@ -1,0 +1,289 @@
+"""ROS 2 MCAP datasets: one writer and one reader used by everything downstream.
+
+Files use MCAP profile ``ros2``, ``ros2msg`` schemas, CDR messages and zstd chunks,
+so ``ros2 bag``, Foxglove and rosbags read them. Transitions are on topic
+``/transition`` (``std_msgs/Float64MultiArray``, layout in :mod:`ssrl_core.data`).
+Metadata record ``ssrl.dataset`` describes the data (family, task, quality, collector
+settings); record ``ssrl.summary``, written on close, holds the transition count so a
+reader can prove that nothing is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO, Iterator
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from mcap_ros2.decoder import DecoderFactory
+
+from ssrl_core.data import Transition, TransitionArrays, layout_sizes, pack_transition, unpack_transition
+from ssrl_core.msgdefs import msgdef
+
+TRANSITION_TOPIC = "/transition"
+TRANSITION_TYPE = "std_msgs/msg/Float64MultiArray"
+DATASET_METADATA = "ssrl.dataset"
+SUMMARY_METADATA = "ssrl.summary"
+FORMAT_VERSION = "1"
+
+
+class BagError(RuntimeError):
+    """A dataset file that cannot be read whole.
+
+    Attributes:
+        path: the file.
+        recovered: the transitions read before the problem, in file order.
+    """
+
+    def __init__(self, path: str | Path, reason: str, recovered: list[Transition]):
+        self.path = Path(path)
+        self.reason = reason
+        self.recovered = recovered
+        super().__init__(f"{self.path}: {reason} ({len(recovered)} transitions recovered before it)")
+
+
+def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray) -> bytes:
+    """CDR (little-endian, ROS 2) bytes of a ``std_msgs/Float64MultiArray``."""
+    out = bytearray(b"\x00\x01\x00\x00")
+
+    def align(n: int) -> None:
+        out.extend(b"\x00" * ((-(len(out) - 4)) % n))
+
+    out += struct.pack("<I", len(layout))
+    for label, size in layout:
+        align(4)
+        raw = label.encode() + b"\x00"
+        out += struct.pack("<I", len(raw)) + raw
+        align(4)
+        out += struct.pack("<II", size, size)
+    align(4)
+    out += struct.pack("<I", 0)  # data_offset
+    values = np.ascontiguousarray(data, dtype="<f8")
+    out += struct.pack("<I", values.size)
+    align(8)
+    out += values.tobytes()
+    return bytes(out)
+
+
+class BagWriter:
+    """Writes a ROS 2 MCAP file atomically (``<path>.part``, renamed on :meth:`close`).
+
+    Args:
+        path: the ``.mcap`` file to create.
+        metadata: string values of the ``ssrl.dataset`` record.
+        chunk_size: bytes per zstd chunk.
+    """
+
+    def __init__(self, path: str | Path, metadata: dict[str, str], chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(self.path.name + ".part")
+        self._file: BinaryIO = open(self._tmp, "wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="ssrl")
+        self._writer.add_metadata(DATASET_METADATA, {"format_version": FORMAT_VERSION, **metadata})
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[str, int] = {}
+        self._layouts: dict[tuple[int, int], list[tuple[str, int]]] = {}
+        self.n_transitions = 0
+        self.n_messages = 0
+        self._closed = False
+
+    def channel(self, topic: str, type_name: str) -> int:
+        """Channel id of ``topic`` with type ``type_name``, registered on first use."""
+        if topic not in self._channels:
+            if type_name not in self._schemas:
+                self._schemas[type_name] = self._writer.register_schema(
+                    name=type_name, encoding="ros2msg", data=msgdef(type_name).encode()
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name]
+            )
+            self._sequence[topic] = 0
+        return self._channels[topic]
+
+    def write_raw(self, topic: str, type_name: str, cdr: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        """Write one already CDR-serialised message."""
+        channel = self.channel(topic, type_name)
+        self._writer.add_message(
+            channel_id=channel,
+            log_time=int(log_time_ns),
+            publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
+            data=cdr,
+            sequence=self._sequence[topic],
+        )
+        self._sequence[topic] += 1
+        self.n_messages += 1
+        if topic == TRANSITION_TOPIC:
+            self.n_transitions += 1
+
+    def write_transition(self, t: Transition, log_time_ns: int) -> None:
+        """Write one transition on ``/transition``."""
+        dims = (t.obs.size, t.action.size)
+        layout = self._layouts.setdefault(dims, layout_sizes(*dims))
+        self.write_raw(TRANSITION_TOPIC, TRANSITION_TYPE, encode_float64_multiarray(layout, pack_transition(t)), log_time_ns)
+
+    def close(self, summary: dict[str, Any] | None = None) -> Path:
+        """Write the summary record, finish the file and move it into place."""
+        if self._closed:
+            return self.path
+        record = {"n_transitions": str(self.n_transitions), "n_messages": str(self.n_messages)}
+        record.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in (summary or {}).items()})
+        self._writer.add_metadata(SUMMARY_METADATA, record)
+        self._writer.finish()
+        self._file.close()
+        os.replace(self._tmp, self.path)
+        self._closed = True
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the unfinished file."""
+        if not self._closed:
+            self._file.close()
+            self._tmp.unlink(missing_ok=True)
+            self._closed = True
+
+
+@dataclass
+class BagInfo:
+    """What the metadata of a dataset file says."""
+
+    dataset: dict[str, str] = field(default_factory=dict)
+    summary: dict[str, str] = field(default_factory=dict)
+
+    def json(self, key: str, default: Any = None) -> Any:
+        """A ``ssrl.dataset`` value decoded from JSON."""
+        return json.loads(self.dataset[key]) if key in self.dataset else default
+
+
+class _Scan:
+    """Linear scan of one file with CRC checks; collects metadata while it goes."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.info = BagInfo()
+        self.footer_seen = False
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._decoders: dict[int, Any] = {}
+        self._factory = DecoderFactory()
+
+    def messages(self, stream: BinaryIO, topic: str) -> Iterator[tuple[Message, Any]]:
+        for record in StreamReader(stream, skip_magic=False, emit_chunks=False, validate_crcs=True).records:
+            if isinstance(record, Schema):
+                self._schemas[record.id] = record
+            elif isinstance(record, Channel):
+                self._channels[record.id] = record
+            elif isinstance(record, Metadata):
+                if record.name == DATASET_METADATA:
+                    self.info.dataset = dict(record.metadata)
+                elif record.name == SUMMARY_METADATA:
+                    self.info.summary = dict(record.metadata)
+            elif isinstance(record, Footer):
+                self.footer_seen = True
+            elif isinstance(record, Message):
+                channel = self._channels.get(record.channel_id)
+                if channel is None:
+                    raise ValueError(f"message on unknown channel {record.channel_id}")
+                if channel.topic != topic:
+                    continue
+                yield record, self._decoder(channel)(record.data)
+
+    def _decoder(self, channel: Channel) -> Any:
+        if channel.id not in self._decoders:
+            schema = self._schemas.get(channel.schema_id)
+            if schema is None or schema.name != TRANSITION_TYPE:
+                found = None if schema is None else schema.name
+                raise ValueError(f"topic {channel.topic} has type {found}, expected {TRANSITION_TYPE}")
+            self._decoders[channel.id] = self._factory.decoder_for(channel.message_encoding, schema)
+        return self._decoders[channel.id]
+
+
+def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterator[Transition]:
+    """Yield every transition of a dataset file, in order, checking that none is missing.
+
+    Checks: valid MCAP with CRCs, well-formed transitions of one (obs, action) size,
+    consecutive ``step`` within each episode, the closing summary present and its
+    transition count equal to what was read.
+
+    Raises:
+        BagError: the file is missing, truncated, corrupt or inconsistent; the error
+            names the file, the problem and holds the transitions recovered before it.
+    """
+    path = Path(path)
+    recovered: list[Transition] = []
+    if not path.is_file():
+        raise BagError(path, "no such file", recovered)
+    scan = _Scan(path)
+    last: dict[int, int] = {}
+    seen_episodes: set[int] = set()
+    dims: tuple[int, int] | None = None
+    try:
+        with open(path, "rb") as stream:
+            for record, msg in scan.messages(stream, topic):
+                layout = [(d.label, d.size) for d in msg.layout.dim]
+                try:
+                    t = unpack_transition(layout, msg.data)
+                except ValueError as exc:
+                    raise ValueError(f"message {record.sequence} on {topic}: {exc}") from None
+                if dims is None:
+                    dims = (t.obs.size, t.action.size)
+                elif (t.obs.size, t.action.size) != dims:
+                    raise ValueError(f"message {record.sequence}: (obs, action) sizes {(t.obs.size, t.action.size)} differ from {dims}")
+                if t.episode in last:
+                    if t.step != last[t.episode] + 1:
+                        raise ValueError(f"episode {t.episode} jumps from step {last[t.episode]} to {t.step}: transitions missing")
+                elif t.episode in seen_episodes:
+                    raise ValueError(f"episode {t.episode} resumes after another episode began")
+                seen_episodes.add(t.episode)
+                last = {t.episode: t.step}
+                recovered.append(t)
+                yield t
+    except BagError:
+        raise
+    except (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError) as exc:
+        raise BagError(path, f"corrupt or truncated file: {type(exc).__name__}: {exc}", recovered) from None
+    if not scan.footer_seen or not scan.info.summary:
+        raise BagError(path, "truncated file: the closing summary record is missing", recovered)
+    expected = int(scan.info.summary.get("n_transitions", -1))
+    if expected != len(recovered):
+        raise BagError(path, f"summary records {expected} transitions but the file holds {len(recovered)}", recovered)
+
+
+def read_info(path: str | Path) -> BagInfo:
+    """Metadata records of a file (from its summary section when whole, else by scanning)."""
+    path = Path(path)
+    scan = _Scan(path)
+    try:
+        with open(path, "rb") as stream:
+            for _ in scan.messages(stream, topic="\0none"):
+                pass
+    except (McapError, ValueError, struct.error, EOFError, OSError) as exc:
+        raise BagError(path, f"corrupt or truncated file: {type(exc).__name__}: {exc}", []) from None
+    return scan.info
+
+
+def read_transitions(path: str | Path) -> tuple[TransitionArrays, BagInfo]:
+    """All transitions of a file as arrays, with its metadata (see :func:`iter_transitions`)."""
+    items = list(iter_transitions(path))
+    if not items:
+        raise BagError(path, "the file holds no transitions", [])
+    return TransitionArrays.stack(items), read_info(path)
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` is a whole dataset file (used to resume collection)."""
+    try:
+        for _ in iter_transitions(path):
+            pass
+    except BagError:
+        return False
+    return True

@@ -1,0 +1,96 @@
+"""The ``ssrl`` command line: ``ssrl collect``, ``ssrl inspect``."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import sys
+from pathlib import Path
+
+from ssrl_core.bag import BagError, iter_transitions, read_info
+
+
+def _add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
+    """One ``--flag`` per dataclass field, its docstring as help (defaults come from the scale)."""
+    import ast
+    import inspect
+
+    docs: dict[str, str] = {}
+    body = ast.parse(inspect.getsource(cls)).body[0].body  # type: ignore[attr-defined]
+    for node, nxt in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+            docs[node.target.id] = str(nxt.value.value)  # type: ignore[union-attr]
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        kind = {"int": int, "float": float, "str": str}.get(str(f.type), str)
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None,
+                            help=f"{docs.get(f.name, '')} (default from --scale; base {f.default})")
+
+
+def _overrides(args: argparse.Namespace, cls: type) -> dict:
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if getattr(args, f.name, None) is not None}
+
+
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from ssrl_core.collect import CollectConfig, collect
+
+    cfg = CollectConfig.for_scale(args.scale, **_overrides(args, CollectConfig)).validate()
+    only = tuple(int(x) for x in args.tasks.split(",")) if args.tasks else None
+    records = collect(cfg, args.out, jobs=args.jobs, only=only)
+    print(json.dumps(records, indent=2))
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    status = 0
+    for path in args.bags:
+        try:
+            n, episodes = 0, set()
+            for t in iter_transitions(path):
+                n += 1
+                episodes.add(t.episode)
+            info = read_info(path)
+            print(f"{path}: {n} transitions, {len(episodes)} episodes, {Path(path).stat().st_size / max(n, 1):.0f} B/transition")
+            for key in ("family", "quality", "medium_threshold", "random_return"):
+                if key in info.dataset:
+                    print(f"  {key}: {info.dataset[key]}")
+            for key, value in info.summary.items():
+                if key != "episode_returns":
+                    print(f"  {key}: {value}")
+        except BagError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            status = 1
+    return status
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ssrl``."""
+    from ssrl_core.collect import CollectConfig
+
+    parser = argparse.ArgumentParser(prog="ssrl", description="Continual offline RL (SS-RL) for robots.")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("collect", help="collect M-R and M datasets with online SAC, per task")
+    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset")
+    p.add_argument("--out", default="bags", help="output folder (default: bags)")
+    p.add_argument("--jobs", type=int, default=2, help="tasks collected in parallel (one process each)")
+    p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
+    _add_config_args(p, CollectConfig)
+    p.set_defaults(func=_cmd_collect)
+    p = sub.add_parser("inspect", help="check dataset files and print their contents")
+    p.add_argument("bags", nargs="+", help="MCAP files")
+    p.set_defaults(func=_cmd_inspect)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except (ValueError, BagError) as exc:
+        print(f"ssrl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
