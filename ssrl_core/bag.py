@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, Iterator
 
 import numpy as np
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -131,10 +131,12 @@ class BagWriter:
         layout = self._layouts.setdefault(dims, layout_sizes(*dims))
         self.write_raw(TRANSITION_TOPIC, TRANSITION_TYPE, encode_float64_multiarray(layout, pack_transition(t)), log_time_ns)
 
-    def close(self, summary: dict[str, Any] | None = None) -> Path:
-        """Write the summary record, finish the file and move it into place."""
+    def close(self, summary: dict[str, Any] | None = None, dataset: dict[str, str] | None = None) -> Path:
+        """Write the summary record (and late ``dataset`` metadata), finish the file, move it into place."""
         if self._closed:
             return self.path
+        if dataset:
+            self._writer.add_metadata(DATASET_METADATA, {"format_version": FORMAT_VERSION, **dataset})
         record = {"n_transitions": str(self.n_transitions), "n_messages": str(self.n_messages)}
         record.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in (summary or {}).items()})
         self._writer.add_metadata(SUMMARY_METADATA, record)
@@ -184,7 +186,7 @@ class _Scan:
                 self._channels[record.id] = record
             elif isinstance(record, Metadata):
                 if record.name == DATASET_METADATA:
-                    self.info.dataset = dict(record.metadata)
+                    self.info.dataset.update(record.metadata)
                 elif record.name == SUMMARY_METADATA:
                     self.info.summary = dict(record.metadata)
             elif isinstance(record, Footer):
@@ -205,6 +207,22 @@ class _Scan:
                 raise ValueError(f"topic {channel.topic} has type {found}, expected {TRANSITION_TYPE}")
             self._decoders[channel.id] = self._factory.decoder_for(channel.message_encoding, schema)
         return self._decoders[channel.id]
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _diagnose(path: Path, exc: Exception) -> str:
+    """Say whether a read failure comes from a cut-off file or from damaged content."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, path.stat().st_size - len(MCAP_MAGIC)))
+            whole = f.read() == MCAP_MAGIC
+    except OSError:
+        whole = False
+    if isinstance(exc, EndOfFile) or not whole:
+        return "truncated file: it ends before the MCAP footer"
+    return f"corrupt file: {type(exc).__name__}: {exc}"
 
 
 def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterator[Transition]:
@@ -250,7 +268,7 @@ def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterato
     except BagError:
         raise
     except (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError) as exc:
-        raise BagError(path, f"corrupt or truncated file: {type(exc).__name__}: {exc}", recovered) from None
+        raise BagError(path, _diagnose(path, exc), recovered) from None
     if not scan.footer_seen or not scan.info.summary:
         raise BagError(path, "truncated file: the closing summary record is missing", recovered)
     expected = int(scan.info.summary.get("n_transitions", -1))
@@ -266,8 +284,8 @@ def read_info(path: str | Path) -> BagInfo:
         with open(path, "rb") as stream:
             for _ in scan.messages(stream, topic="\0none"):
                 pass
-    except (McapError, ValueError, struct.error, EOFError, OSError) as exc:
-        raise BagError(path, f"corrupt or truncated file: {type(exc).__name__}: {exc}", []) from None
+    except (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError) as exc:
+        raise BagError(path, _diagnose(path, exc), []) from None
     return scan.info
 
 

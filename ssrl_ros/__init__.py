@@ -1,0 +1,1 @@
+"""ssrl_ros: ROS 2 nodes wrapping ssrl_core (simulator, recorder)."""

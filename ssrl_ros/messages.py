@@ -1,0 +1,48 @@
+"""Conversions between ROS 2 messages and ssrl_core values, in one place."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ssrl_core.data import Transition, layout_sizes, pack_transition, unpack_transition
+
+
+def to_multiarray(layout: Sequence[tuple[str, int]], data: np.ndarray) -> Float64MultiArray:
+    """A ``Float64MultiArray`` whose ``layout.dim`` names the fields (label, size)."""
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=int(size), stride=int(size)) for label, size in layout]
+    msg.data = np.asarray(data, dtype=np.float64).tolist()
+    return msg
+
+
+def vector_msg(label: str, values: np.ndarray) -> Float64MultiArray:
+    """A one-field array message, e.g. ``obs`` or ``action``."""
+    values = np.asarray(values, dtype=np.float64).ravel()
+    return to_multiarray([(label, values.size)], values)
+
+
+def vector_from_msg(msg: Float64MultiArray, size: int, what: str) -> np.ndarray:
+    """The data of a one-field array message as float64.
+
+    Raises:
+        ValueError: wrong length or a NaN/inf value, naming ``what``.
+    """
+    values = np.asarray(msg.data, dtype=np.float64)
+    if values.shape != (size,):
+        raise ValueError(f"{what} has {values.size} values, expected {size}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{what} holds NaN or inf: {values.tolist()}")
+    return values
+
+
+def transition_msg(t: Transition) -> Float64MultiArray:
+    """A transition in the layout of :mod:`ssrl_core.data`."""
+    return to_multiarray(layout_sizes(t.obs.size, t.action.size), pack_transition(t))
+
+
+def transition_from_msg(msg: Float64MultiArray) -> Transition:
+    """Inverse of :func:`transition_msg`; raises ValueError on a malformed message."""
+    return unpack_transition([(d.label, d.size) for d in msg.layout.dim], msg.data)

@@ -1,0 +1,120 @@
+"""recorder_node: records sim_node's topics to a ROS 2 MCAP dataset file.
+
+Messages are taken serialised (CDR) from the middleware and written unchanged with
+:class:`ssrl_core.bag.BagWriter`, so the file reads back with ``ros2 bag``, rosbags
+and :func:`ssrl_core.bag.iter_transitions`. The file is finished (summary and footer)
+when the node stops, including on Ctrl-C. ``~/status`` (diagnostic_msgs/DiagnosticStatus,
+latched) reports how many messages of each topic were written so far.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from lifecycle_msgs.msg import State
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, String
+
+from ssrl_core.bag import BagWriter
+from ssrl_ros.qos import LATCHED, STREAM
+
+TOPIC_TYPES = {
+    "transition": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
+    "observation": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
+    "action": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
+    "reward": (Float64, "std_msgs/msg/Float64"),
+    "joint_states": (JointState, "sensor_msgs/msg/JointState"),
+    "episode": (DiagnosticStatus, "diagnostic_msgs/msg/DiagnosticStatus"),
+    "active_task": (State, "lifecycle_msgs/msg/State"),
+    "task_sequence": (String, "std_msgs/msg/String"),
+}
+_LATCHED_TOPICS = ("active_task", "task_sequence", "observation")
+
+
+class RecorderNode(Node):
+    """Subscribes (raw) to the listed topics and writes every message to one MCAP file."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder_node")
+        self.declare_parameter("output", "recording.mcap", ParameterDescriptor(description="MCAP file to write"))
+        self.declare_parameter("topics", ["transition", "action", "joint_states", "episode", "active_task", "task_sequence"],
+                               ParameterDescriptor(description=f"topics to record, of: {', '.join(TOPIC_TYPES)}"))
+        self.declare_parameter("quality", "", ParameterDescriptor(description="dataset quality tag stored in the metadata (e.g. mr, m)"))
+        topics = list(self.get_parameter("topics").value)
+        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        if unknown:
+            raise ValueError(f"cannot record topic(s) {unknown}; known: {', '.join(TOPIC_TYPES)}")
+        self.output = self.get_parameter("output").value
+        self.quality = self.get_parameter("quality").value
+        self.writer = BagWriter(self.output, {"recorder": "recorder_node"})
+        self.sequence_json = ""
+        self.counts = {self.resolve_topic_name(t): 0 for t in topics}
+        self._reported: dict[str, int] = {}
+        self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", LATCHED)
+        self.create_timer(0.2, self._report)
+        for topic in topics:
+            msg_type, type_name = TOPIC_TYPES[topic]
+            resolved = self.resolve_topic_name(topic)
+            qos = LATCHED if topic in _LATCHED_TOPICS else STREAM
+            self.create_subscription(msg_type, topic, self._writer_for(resolved, type_name, topic), qos, raw=True)
+        self.get_logger().info(f"recording {', '.join(topics)} to {self.output}")
+
+    def _writer_for(self, resolved: str, type_name: str, topic: str):
+        def write(raw: bytes) -> None:
+            self.writer.write_raw(resolved, type_name, raw, self.get_clock().now().nanoseconds)
+            self.counts[resolved] += 1
+            if topic == "task_sequence":
+                self.sequence_json = deserialize_message(raw, String).data
+        return write
+
+    def _report(self) -> None:
+        """Publish the per-topic message counts (latched) when they changed."""
+        if self.counts == self._reported:
+            return
+        self._reported = dict(self.counts)
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="recorder", message=self.output, hardware_id=self.get_name())
+        status.values = [KeyValue(key=topic, value=str(n)) for topic, n in self.counts.items()]
+        self.pub_status.publish(status)
+
+    def finish(self) -> None:
+        """Close the file with its metadata; safe to call twice."""
+        dataset = {"recorder": "recorder_node", "quality": self.quality}
+        if self.sequence_json:
+            try:
+                seq = json.loads(self.sequence_json)
+                dataset.update(family=seq["family"], sequence=self.sequence_json)
+            except (ValueError, KeyError):
+                self.get_logger().warn("task_sequence message is not a task sequence; not stored")
+        self.writer.close(dataset=dataset)
+        self.get_logger().info(f"wrote {self.writer.n_messages} messages ({self.writer.n_transitions} transitions) to {self.output}")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run ssrl_ros recorder_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"recorder_node: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.finish()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

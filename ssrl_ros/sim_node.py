@@ -1,0 +1,201 @@
+"""sim_node: a MuJoCo robot of one task family as a ROS 2 node.
+
+Topics (relative names; remap or namespace as usual):
+  in  ``action``        std_msgs/Float64MultiArray  one value per actuator, in [-1, 1]
+  out ``observation``   std_msgs/Float64MultiArray  policy observation (latched, depth 1)
+  out ``transition``    std_msgs/Float64MultiArray  (s, a, r, s', terminated, truncated, task, episode, step)
+  out ``reward``        std_msgs/Float64            reward of the last step
+  out ``joint_states``  sensor_msgs/JointState      joint positions, velocities, actuator efforts
+  out ``episode``       diagnostic_msgs/DiagnosticStatus  ``start`` / ``end`` events with return and length
+  out ``task_sequence`` std_msgs/String             the task sequence as JSON (latched)
+  out/in ``active_task`` lifecycle_msgs/State       id = task index, label = task name (latched)
+Services:
+  ``switch_task``  lifecycle_msgs/srv/ChangeState   transition.id = task index, transition.label = task name
+  ``~/reset``      std_srvs/srv/Trigger             start a new episode
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import ChangeState
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from ssrl_core.sim import Simulator, StepResult
+from ssrl_core.tasks import TaskSequence, sample_sequence
+from ssrl_ros.messages import transition_msg, vector_msg
+from ssrl_ros.qos import LATCHED, SENSOR, STREAM
+
+MODES = ("lockstep", "realtime")
+
+PARAMETERS = {
+    "family": ("cheetah-vel", "task family: ant-dir, cheetah-vel or walker-dir"),
+    "task_index": (0, "initial task index in the sequence"),
+    "sequence_seed": (0, "seed the 5-task sequence is drawn from (ignored when sequence_file is set)"),
+    "n_tasks": (5, "number of tasks in the sequence"),
+    "sequence_file": ("", "JSON task sequence (e.g. bags/cheetah-vel/sequence.json); overrides sequence_seed"),
+    "mode": ("lockstep", "lockstep: one physics step per received action; realtime: step at the control rate holding the last action"),
+    "max_episode_steps": (1000, "episode horizon (truncation)"),
+    "seed": (0, "base seed of episode resets (episode k uses seed + k)"),
+    "serve_switch_task": (True, "serve /switch_task and publish /active_task; false: follow /active_task of another node"),
+    "publish_joint_states": (True, "publish sensor_msgs/JointState every step"),
+}
+
+
+class SimNode(Node):
+    """Wraps one :class:`~ssrl_core.sim.Simulator` (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        if p["mode"] not in MODES:
+            raise ValueError(f"parameter mode must be one of {MODES}, got {p['mode']!r}")
+        sequence = (TaskSequence.load(p["sequence_file"]) if p["sequence_file"]
+                    else sample_sequence(p["family"], p["sequence_seed"], p["n_tasks"]))
+        if sequence.family != p["family"]:
+            self.get_logger().warn(f"sequence_file is of family {sequence.family}; using it instead of {p['family']}")
+        self.sim = Simulator(sequence, p["task_index"], p["seed"], p["max_episode_steps"])
+        self.mode = p["mode"]
+        self.publish_joints = bool(p["publish_joint_states"])
+        self.rejected = 0
+        self._held = np.zeros(self.sim.act_dim)
+
+        self.pub_obs = self.create_publisher(Float64MultiArray, "observation", LATCHED)
+        self.pub_transition = self.create_publisher(Float64MultiArray, "transition", STREAM)
+        self.pub_reward = self.create_publisher(Float64, "reward", SENSOR)
+        self.pub_joints = self.create_publisher(JointState, "joint_states", SENSOR)
+        self.pub_episode = self.create_publisher(DiagnosticStatus, "episode", SENSOR)
+        self.pub_sequence = self.create_publisher(String, "task_sequence", LATCHED)
+        self.create_subscription(Float64MultiArray, "action", self._on_action, STREAM)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        if p["serve_switch_task"]:
+            self.pub_active = self.create_publisher(State, "active_task", LATCHED)
+            self.create_service(ChangeState, "switch_task", self._on_switch)
+        else:
+            self.pub_active = None
+            self.create_subscription(State, "active_task", self._on_active_task, LATCHED)
+        if self.mode == "realtime":
+            self.create_timer(self.sim.env.dt, self._on_tick)
+
+        self.pub_sequence.publish(String(data=sequence.to_json()))
+        self._announce_task()
+        self._publish_start()
+        self.get_logger().info(
+            f"{self.mode} simulation of {self.sim.task.describe()}; {len(sequence)} tasks "
+            f"(obs {self.sim.obs_dim}, action {self.sim.act_dim}, dt {self.sim.env.dt:.3f} s)")
+
+    # --- inputs -----------------------------------------------------------------
+    def _on_action(self, msg: Float64MultiArray) -> None:
+        try:
+            action = self.sim.check_action(np.asarray(msg.data))
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f"rejected action ({self.rejected} so far): {exc}", throttle_duration_sec=2.0)
+            return
+        if self.mode == "lockstep":
+            self._publish_step(self.sim.step(action))
+        else:
+            self._held = action
+
+    def _on_tick(self) -> None:
+        self._publish_step(self.sim.step(self._held))
+
+    def _on_switch(self, request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
+        key: int | str = request.transition.label or int(request.transition.id)
+        try:
+            self._switch(key)
+            response.success = True
+        except ValueError as exc:
+            self.get_logger().warn(f"/switch_task refused: {exc}")
+            response.success = False
+        return response
+
+    def _on_active_task(self, msg: State) -> None:
+        if msg.id == self.sim.task.index and msg.label == self.sim.task.name:
+            return
+        try:
+            self._switch(msg.label or int(msg.id))
+        except ValueError as exc:
+            self.get_logger().warn(f"cannot follow active_task {msg.id} {msg.label!r}: {exc}", throttle_duration_sec=2.0)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.sim.reset()
+        self._held = np.zeros(self.sim.act_dim)
+        self._publish_start()
+        response.success = True
+        response.message = f"episode {self.sim.episode} of {self.sim.task.name}"
+        return response
+
+    # --- outputs ----------------------------------------------------------------
+    def _switch(self, key: int | str) -> None:
+        task = self.sim.switch(key)
+        self._held = np.zeros(self.sim.act_dim)
+        self.get_logger().info(f"switched to {task.describe()}")
+        self._announce_task()
+        self._publish_start()
+
+    def _announce_task(self) -> None:
+        if self.pub_active is not None:
+            self.pub_active.publish(State(id=self.sim.task.index, label=self.sim.task.name))
+
+    def _event(self, what: str, **values: object) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="episode", message=what, hardware_id=self.get_name())
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in
+                         {"episode": self.sim.episode, "task": self.sim.task.index, **values}.items()]
+        self.pub_episode.publish(status)
+
+    def _publish_start(self) -> None:
+        self._event("start")
+        self._publish_state()
+
+    def _publish_state(self) -> None:
+        if self.publish_joints:
+            names, pos, vel, effort = self.sim.joint_state()
+            js = JointState(name=names, position=pos.tolist(), velocity=vel.tolist(), effort=effort.tolist())
+            js.header.stamp = self.get_clock().now().to_msg()
+            self.pub_joints.publish(js)
+        self.pub_obs.publish(vector_msg("obs", self.sim.obs))
+
+    def _publish_step(self, result: StepResult) -> None:
+        t = result.transition
+        self.pub_transition.publish(transition_msg(t))
+        self.pub_reward.publish(Float64(data=t.reward))
+        if result.episode_done:
+            self._event("end", episode=t.episode, task=t.task, **{"return": result.episode_return},
+                        length=t.step + 1, terminated=t.terminated, truncated=t.truncated)
+            self._event("start")
+        self._publish_state()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run ssrl_ros sim_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"sim_node: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
