@@ -305,3 +305,34 @@ def is_complete(path: str | Path) -> bool:
     except BagError:
         return False
     return True
+
+
+def load_task_folder(folder: str | Path) -> tuple["TaskSequence", list[TransitionArrays]]:
+    """Read ``task-<i>.mcap`` of one family and quality (e.g. ``bags/cheetah-vel/mr``).
+
+    Returns the task sequence recorded in the files and each task's transitions, in
+    task order. Raises ValueError when files are missing or disagree on the sequence.
+    """
+    from ssrl_core.tasks import TaskSequence
+
+    folder = Path(folder)
+    files = sorted(folder.glob("task-*.mcap"), key=lambda p: int(p.stem.split("-")[1]))
+    if not files:
+        raise ValueError(f"{folder} holds no task-<i>.mcap files")
+    sequences, data = [], []
+    for path in files:
+        arrays, info = read_transitions(path)
+        if "sequence" not in info.dataset:
+            raise ValueError(f"{path} does not record its task sequence (metadata 'sequence')")
+        sequences.append(TaskSequence.from_dict(json.loads(info.dataset["sequence"])))
+        data.append(arrays)
+    if any(s != sequences[0] for s in sequences):
+        raise ValueError(f"the files in {folder} come from different task sequences")
+    seq = sequences[0]
+    indices = [int(p.stem.split("-")[1]) for p in files]
+    if indices != list(range(len(files))) or len(files) > len(seq):
+        raise ValueError(f"{folder} must hold task-0 .. task-{len(seq) - 1}; found {[p.name for p in files]}")
+    for i, arrays in enumerate(data):
+        if set(arrays.task.tolist()) != {i}:
+            raise ValueError(f"{files[i]} holds transitions of tasks {sorted(set(arrays.task.tolist()))}, expected {i}")
+    return TaskSequence(seq.family, seq.seed, seq.tasks[: len(files)]), data

@@ -44,6 +44,19 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from ssrl_core.continual import ContinualLearner, LearnConfig
+
+    cfg = LearnConfig.for_scale(args.scale, **_overrides(args, LearnConfig)).validate()
+    out = args.out or f"runs/{Path(args.bags).parent.name}-{Path(args.bags).name}-{cfg.method}-{args.scale}-seed{cfg.seed}"
+    results = ContinualLearner(args.bags, out, cfg).run()
+    if results.get("stopped"):
+        return 1
+    bwt = "–" if results["BWT"] is None else f"{results['BWT']:.1f}"
+    print(f"{cfg.method} on {results['family']}: PER {results['PER']:.1f}, BWT {bwt}; results in {out}")
+    return 0
+
+
 def _cmd_inspect(args: argparse.Namespace) -> int:
     status = 0
     for path in args.bags:
@@ -80,6 +93,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
     _add_config_args(p, CollectConfig)
     p.set_defaults(func=_cmd_collect)
+    from ssrl_core.continual import LearnConfig
+
+    p = sub.add_parser("learn", help="run the continual offline learner (Algorithm 1) on a folder of task bags")
+    p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")
+    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset")
+    p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
+    _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "policy_hidden"))
+    p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("inspect", help="check dataset files and print their contents")
     p.add_argument("bags", nargs="+", help="MCAP files")
     p.set_defaults(func=_cmd_inspect)

@@ -1,0 +1,441 @@
+"""The continual offline learner: Algorithm 1 of the paper over a task sequence.
+
+For each task i: **Phase 1** trains the TD3+BC teacher μ_i on D_i and, in the same
+loop, the multi-head policy π by Dual Behaviour Cloning (Eq. 13) while replaying the
+buffers B_j of earlier tasks; **Phase 2** fits the stitching models (Eqs. 1-6);
+**Phase 3** stitches D_i into D̂_i and selects B_i by PCA similarity (Eqs. 7-11); then
+every learned head j ≤ i is evaluated in MuJoCo, filling a[i][j] for PER/BWT (Eq. 14).
+A checkpoint is written after every phase; a run resumes from the last one and, each
+phase being seeded from (seed, task, phase), reaches the same result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from ssrl_core.bag import load_task_folder
+from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
+from ssrl_core.data import TransitionArrays
+from ssrl_core.dynamics import DynamicsConfig
+from ssrl_core.evaluate import episode_returns
+from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
+from ssrl_core.networks import Normalizer, set_seed
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.selection import Trajectory, pca_select, random_select, split_trajectories, top_return
+from ssrl_core.stitching import MBTSConfig, MBTSModels, stitch, train_mbts
+from ssrl_core.td3bc import TD3BC, TD3BCConfig
+from ssrl_core.tasks import TaskSequence
+
+log = logging.getLogger(__name__)
+
+METHODS = ("ss-rl", "finetune", "multitask", "vanilla-er", "ss-rl-no-pca", "ss-rl-no-mbts")
+"""Learners of this loop: SS-RL, its ablations, and the Finetune / Multitask bounds."""
+PHASES = (1, 2, 3)
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """Settings of one continual offline run (saved beside every checkpoint and result)."""
+
+    method: str = "ss-rl"
+    """ss-rl, finetune (λ_r = 0, no buffers), multitask (all tasks at once), vanilla-er, ss-rl-no-pca, ss-rl-no-mbts."""
+    seed: int = 0
+    """Seed of every phase (phase seeds derive from it, the task and the phase)."""
+    steps: int = 150_000
+    """Phase-1 updates per task (teacher and π together)."""
+    batch_size: int = 256
+    """Batch of D_i per update (and of each replayed buffer)."""
+    lambda_r: float = 1.0
+    """Weight λ_r of the replay term of Eq. (13)."""
+    buffer_size: int = 150
+    """Trajectories kept per task in B_i (paper: 50-300)."""
+    candidates: int = 600
+    """Top-2m trajectories by return among which PCA picks the buffer."""
+    segment_length: int = 1000
+    """Steps per trajectory when datasets are cut along episodes."""
+    pca_steps: int = 50
+    """Steps every trajectory is resampled to before PCA."""
+    pca_components: int = 16
+    """PCA components k of Eq. (9)."""
+    eval_episodes: int = 5
+    """Evaluation episodes per task and evaluation."""
+    eval_interval: int = 10_000
+    """Phase-1 updates between learning-curve evaluations."""
+    max_episode_steps: int = 1000
+    """Evaluation horizon."""
+    policy_hidden: tuple[int, ...] = (256, 256)
+    """Trunk of π (the last size feeds the heads)."""
+    teacher: TD3BCConfig = field(default_factory=TD3BCConfig)
+    """TD3+BC settings of the teachers μ_i."""
+    mbts: MBTSConfig = field(default_factory=MBTSConfig)
+    """Stitching models and stitching."""
+    policy_lr: float = 3e-4
+    """Adam learning rate of π."""
+    threads: int = 1
+    """torch threads of this process."""
+
+    def validate(self) -> "LearnConfig":
+        """Raise ValueError for settings that cannot work."""
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; expected one of {', '.join(METHODS)}")
+        for name in ("steps", "batch_size", "buffer_size", "candidates", "segment_length", "eval_episodes",
+                     "eval_interval", "max_episode_steps", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.lambda_r < 0:
+            raise ValueError(f"lambda_r must be >= 0, got {self.lambda_r}")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "LearnConfig":
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        d["teacher"] = TD3BCConfig(**{**d["teacher"], "hidden": tuple(d["teacher"]["hidden"])})
+        m = dict(d["mbts"])
+        m["dynamics"] = DynamicsConfig(**{**m["dynamics"], "hidden": tuple(m["dynamics"]["hidden"])})
+        m["value_hidden"] = tuple(m["value_hidden"])
+        d["mbts"] = MBTSConfig(**m)
+        d["policy_hidden"] = tuple(d["policy_hidden"])
+        return LearnConfig(**d)
+
+    @staticmethod
+    def for_scale(scale: str, **overrides: Any) -> "LearnConfig":
+        """``smoke`` (seconds; tests), ``bench`` (one family within about an hour here), ``paper``."""
+        if scale == "smoke":
+            base = LearnConfig(
+                steps=120, batch_size=64, buffer_size=4, candidates=8, segment_length=25, pca_steps=10,
+                eval_episodes=1, eval_interval=60, max_episode_steps=50, policy_hidden=(64, 64),
+                teacher=TD3BCConfig(hidden=(64, 64)),
+                mbts=MBTSConfig(dynamics=DynamicsConfig(members=3, elites=2, hidden=(32, 32), max_updates=60, eval_every=30),
+                                value_updates=60, value_hidden=(32, 32), cvae_updates=60, cvae_hidden=32,
+                                gan_updates=10, gan_hidden=32, iterations=1))
+        elif scale == "bench":
+            base = LearnConfig(
+                steps=3000, buffer_size=20, candidates=80, segment_length=100, pca_steps=50, eval_episodes=2,
+                eval_interval=1000,
+                mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
+                                cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2))
+        elif scale == "paper":
+            base = LearnConfig()
+        else:
+            raise ValueError(f"unknown scale {scale!r}; expected smoke, bench or paper")
+        return dataclasses.replace(base, **overrides)
+
+
+@dataclass
+class RunState:
+    """What a checkpoint restores: progress, π, the buffers and the results so far."""
+
+    task: int = 0
+    phase: int = 0
+    policy: MultiHeadPolicy | None = None
+    buffers: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    matrix: list[list[float | None]] = field(default_factory=list)
+    curves: dict[str, list[tuple[int, float]]] = field(default_factory=dict)
+    stitching: dict[str, dict[str, float]] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    mbts: MBTSModels | None = None
+
+
+Event = Callable[[str, dict[str, Any]], None]
+
+
+def _phase_seed(seed: int, task: int, phase: int) -> int:
+    return seed * 100_003 + task * 101 + phase
+
+
+class ContinualLearner:
+    """Runs Algorithm 1 over the tasks of a dataset folder, checkpointing into ``run_dir``.
+
+    Args:
+        bags: folder with ``task-<i>.mcap`` of one family and quality.
+        run_dir: where checkpoints, config and results go.
+        cfg: the run's settings.
+        on_event: called with (kind, info) at phase starts/ends, evaluations and checkpoints.
+        should_stop: polled between updates; True stops the run after the last complete checkpoint.
+        progress: show tqdm progress bars.
+    """
+
+    def __init__(self, bags: str | Path, run_dir: str | Path, cfg: LearnConfig, on_event: Event | None = None,
+                 should_stop: Callable[[], bool] | None = None, progress: bool = True):
+        self.cfg = cfg.validate()
+        self.sequence, self.data = load_task_folder(bags)
+        self.bags = str(bags)
+        self.run_dir = Path(run_dir)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.on_event = on_event or (lambda kind, info: None)
+        self.should_stop = should_stop or (lambda: False)
+        self.progress = progress
+        self.obs_dim = int(self.data[0].obs.shape[1])
+        self.act_dim = int(self.data[0].actions.shape[1])
+        self.trajectories = [split_trajectories(d, cfg.segment_length) for d in self.data]
+        self.stopped = False
+
+    # --- checkpoints -------------------------------------------------------------
+    def _save(self, state: RunState) -> Path:
+        path = self.ckpt_dir / f"task{state.task}-phase{state.phase}.pt"
+        save_checkpoint(path, self._payload(state))
+        self.on_event("checkpoint", {"path": str(path), "task": state.task, "phase": state.phase})
+        return path
+
+    def _payload(self, state: RunState) -> dict[str, Any]:
+        assert state.policy is not None
+        return {
+            "config": self.cfg.to_dict(), "sequence": self.sequence.to_dict(), "bags": self.bags,
+            "family": self.sequence.family, "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+            "policy": state.policy.checkpoint_state(),
+            "progress": {"task": state.task, "phase": state.phase},
+            "buffers": {str(k): {"obs": torch.from_numpy(o), "actions": torch.from_numpy(a)} for k, (o, a) in state.buffers.items()},
+            "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings},
+            "mbts": state.mbts.state() if state.mbts is not None else None,
+        }
+
+    def _restore(self) -> RunState | None:
+        latest = self.ckpt_dir / "latest.pt"
+        if not latest.exists():
+            return None
+        ck = load_checkpoint(latest)
+        if ck["config"] != self.cfg.to_dict():
+            raise ValueError(f"{latest} was written with another config; use another run directory")
+        if ck["sequence"] != self.sequence.to_dict():
+            raise ValueError(f"{latest} belongs to another task sequence; use another run directory")
+        res = ck["results"]
+        state = RunState(
+            task=ck["progress"]["task"], phase=ck["progress"]["phase"],
+            policy=MultiHeadPolicy.from_checkpoint_state(ck["policy"]),
+            buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
+            matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
+            stitching=res["stitching"], timings=res["timings"],
+            mbts=MBTSModels.from_state(ck["mbts"], self.cfg.mbts) if ck.get("mbts") else None,
+        )
+        log.info("resuming after task %d phase %d from %s", state.task, state.phase, latest)
+        return state
+
+    # --- the loop ----------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Run (or resume) the whole sequence; returns the results written to ``results.json``."""
+        torch.set_num_threads(self.cfg.threads)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "config.json").write_text(json.dumps({"config": self.cfg.to_dict(), "bags": self.bags,
+                                                              "sequence": self.sequence.to_dict()}, indent=2) + "\n")
+        state = self._restore() or RunState(task=0, phase=0, policy=MultiHeadPolicy(self.obs_dim, self.act_dim, self.cfg.policy_hidden))
+        if self.cfg.method == "multitask":
+            if state.phase < 1:
+                self._multitask(state)
+        else:
+            task, phase = (state.task, state.phase) if state.phase < 3 else (state.task + 1, 0)
+            while task < len(self.sequence) and not self.stopped:
+                for p in PHASES:
+                    if p <= phase:
+                        continue
+                    if self.should_stop():
+                        self.stopped = True
+                        break
+                    state.task, state.phase = task, p
+                    try:
+                        self._phase(state, task, p)
+                    except _Stop:
+                        break
+                    self._save(state)
+                task, phase = task + 1, 0
+        if self.stopped:
+            log.info("stopped; the last complete checkpoint is %s", self.ckpt_dir / "latest.pt")
+            return {"stopped": True}
+        return self._write_results(state)
+
+    def _phase(self, state: RunState, task: int, phase: int) -> None:
+        name = {1: "policy training", 2: "stitching models", 3: "stitching, selection, evaluation"}[phase]
+        self.on_event("phase_start", {"task": task, "phase": phase, "name": name})
+        start = time.time()
+        set_seed(_phase_seed(self.cfg.seed, task, phase))
+        method = self.cfg.method
+        if phase == 1:
+            self._phase1(state, task)
+        elif phase == 2 and method in ("ss-rl", "ss-rl-no-pca"):
+            state.mbts = train_mbts(self.trajectories[task], self.cfg.mbts, _phase_seed(self.cfg.seed, task, phase),
+                                    self._bar(self._mbts_budget(), f"task {task} MBTS"))
+        elif phase == 3:
+            self._phase3(state, task)
+        state.timings[f"task{task}_phase{phase}_s"] = round(time.time() - start, 2)
+        self.on_event("phase_end", {"task": task, "phase": phase, "name": name, "seconds": state.timings[f"task{task}_phase{phase}_s"]})
+
+    def _mbts_budget(self) -> int:
+        m = self.cfg.mbts
+        return m.dynamics.max_updates + m.value_updates + m.cvae_updates + m.gan_updates
+
+    def _bar(self, total: int, desc: str):
+        if not self.progress:
+            return None
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=desc, leave=False, mininterval=1.0)
+        return bar.update
+
+    def _tensors(self, task: int, norm: Normalizer):
+        d: TransitionArrays = self.data[task]
+        return (torch.from_numpy(norm(d.obs)), torch.as_tensor(d.actions, dtype=torch.float32),
+                torch.as_tensor(d.rewards, dtype=torch.float32), torch.from_numpy(norm(d.next_obs)),
+                torch.as_tensor(d.terminated, dtype=torch.float32))
+
+    def _phase1(self, state: RunState, task: int) -> None:
+        """Algorithm 1, Phase 1: TD3+BC on D_i and π by Eq. (13), in one loop."""
+        cfg, policy = self.cfg, state.policy
+        assert policy is not None
+        norm = Normalizer.fit(self.data[task].obs)
+        if str(task) not in policy.heads:
+            policy.add_head(task, norm)
+        teacher = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
+        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
+        o, a, r, o2, d = self._tensors(task, norm)
+        lam = 0.0 if cfg.method == "finetune" else cfg.lambda_r
+        replay = {j: (torch.from_numpy(policy.normalizers[j](bo)), torch.as_tensor(ba, dtype=torch.float32))
+                  for j, (bo, ba) in state.buffers.items() if j < task} if lam > 0 else {}
+        gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, task, 1))
+        bar = self._bar(cfg.steps, f"task {task} phase 1")
+        offset = task * cfg.steps
+        for step in range(1, cfg.steps + 1):
+            if self.should_stop():
+                self.stopped = True
+                raise _Stop()
+            i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+            teacher.update(o[i], a[i], r[i], o2[i], d[i])
+            loss = ((policy(o[i], task) - teacher.act(o[i])) ** 2).mean()  # Eq. (13), first term
+            if replay:
+                old = sum(((policy(bo[k], j) - ba[k]) ** 2).mean()
+                          for j, (bo, ba) in replay.items()
+                          for k in [torch.randint(len(bo), (cfg.batch_size,), generator=gen)])
+                loss = loss + lam * old / len(replay)  # Eq. (13), replay term
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if bar is not None:
+                bar(1)
+            if step % cfg.eval_interval == 0 or step == cfg.steps:
+                self._curve_point(state, offset + step, upto=task)
+
+    def _curve_point(self, state: RunState, global_step: int, upto: int) -> None:
+        assert state.policy is not None
+        for j in range(upto + 1):
+            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], 1,
+                                                10_000 + self.cfg.seed, self.cfg.max_episode_steps)))
+            state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
+        self.on_event("curve", {"step": global_step, "tasks": upto + 1})
+
+    def _phase3(self, state: RunState, task: int) -> None:
+        """Algorithm 1, Phase 3: stitch D_i, select B_i, then evaluate every head so far."""
+        cfg, method = self.cfg, self.cfg.method
+        original = self.trajectories[task]
+        pool = original
+        if method in ("ss-rl", "ss-rl-no-pca") and state.mbts is not None:
+            result = stitch(original, state.mbts, cfg.mbts)
+            stitched = [t for t in result.trajectories if t.stitched]
+            pool = original + stitched  # D_i ∪ D̂_i (unchanged trajectories counted once)
+            state.stitching[self.sequence[task].name] = {
+                "events": result.events, "replaced": result.replaced, "trajectories": len(original),
+                "return_D": result.return_before, "return_D_hat": result.return_after, **state.mbts.stats}
+            state.mbts = None
+        n = cfg.buffer_size
+        if method in ("ss-rl", "ss-rl-no-mbts"):
+            chosen = pca_select(pool, n, cfg.candidates, cfg.pca_steps, cfg.pca_components, _phase_seed(cfg.seed, task, 3))
+        elif method == "ss-rl-no-pca":
+            chosen = top_return(pool, n)
+        elif method == "vanilla-er":
+            chosen = random_select(pool, n, _phase_seed(cfg.seed, task, 3))
+        else:
+            chosen = []
+        if chosen:
+            state.buffers[task] = (np.concatenate([pool[c].obs for c in chosen]), np.concatenate([pool[c].actions for c in chosen]))
+        self._evaluate_row(state, task)
+
+    def _evaluate_row(self, state: RunState, task: int) -> None:
+        assert state.policy is not None
+        row: list[float | None] = [None] * len(self.sequence)
+        for j in range(task + 1):
+            row[j] = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
+                                                   self.cfg.seed * 1000, self.cfg.max_episode_steps)))
+        while len(state.matrix) <= task:
+            state.matrix.append([None] * len(self.sequence))
+        state.matrix[task] = row
+        self.on_event("evaluation", {"task": task, "row": row})
+
+    def _multitask(self, state: RunState) -> None:
+        """Upper bound: all tasks' teachers and every head of π trained together on all data."""
+        cfg, policy = self.cfg, state.policy
+        assert policy is not None
+        n = len(self.sequence)
+        set_seed(_phase_seed(cfg.seed, 0, 1))
+        norms = [Normalizer.fit(d.obs) for d in self.data]
+        for j in range(n):
+            policy.add_head(j, norms[j])
+        teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
+        data = [self._tensors(j, norms[j]) for j in range(n)]
+        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
+        gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, 0, 1))
+        total = cfg.steps * n
+        bar = self._bar(total, "multitask")
+        start = time.time()
+        self.on_event("phase_start", {"task": n - 1, "phase": 1, "name": "multitask training"})
+        for step in range(1, total + 1):
+            if self.should_stop():
+                self.stopped = True
+                return
+            loss = torch.zeros(())
+            for j, (o, a, r, o2, d) in enumerate(data):
+                if step % n != j % n and step > n:  # each teacher gets `steps` updates
+                    continue
+                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+                teachers[j].update(o[i], a[i], r[i], o2[i], d[i])
+            for j, (o, *_rest) in enumerate(data):
+                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+                loss = loss + ((policy(o[i], j) - teachers[j].act(o[i])) ** 2).mean() / n
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if bar is not None:
+                bar(1)
+            if step % cfg.eval_interval == 0 or step == total:
+                self._curve_point(state, step, upto=n - 1)
+        state.task, state.phase = n - 1, 3
+        state.matrix = [[None] * n for _ in range(n)]
+        self._evaluate_row(state, n - 1)
+        state.timings["multitask_s"] = round(time.time() - start, 2)
+        self._save(state)
+
+    def _write_results(self, state: RunState) -> dict[str, Any]:
+        names = [t.name for t in self.sequence.tasks]
+        per, bwt = per_bwt(state.matrix)
+        if self.cfg.method == "multitask":
+            bwt = None
+        results = {"method": self.cfg.method, "family": self.sequence.family, "sequence": self.sequence.to_dict(),
+                   "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
+                   "stitching": state.stitching, "timings": state.timings, "config": self.cfg.to_dict()}
+        (self.run_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+        md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n",
+              f"PER = {per:.1f}, BWT = {'–' if bwt is None else f'{bwt:.1f}'}\n",
+              "a[i][j]: mean return on task j after training through task i\n", matrix_markdown(state.matrix, names)]
+        if state.stitching:
+            md.append("\n| task | stitching events | trajectories replaced | mean return D | mean return D̂ |\n|---|---:|---:|---:|---:|\n")
+            md += [f"| {k} | {v['events']} | {v['replaced']} / {v['trajectories']} | {v['return_D']:.1f} | {v['return_D_hat']:.1f} |\n"
+                   for k, v in state.stitching.items()]
+        (self.run_dir / "results.md").write_text("".join(md))
+        boundaries = [self.cfg.steps * (i + 1) for i in range(len(self.sequence) - 1)] if self.cfg.method != "multitask" else []
+        plot_curves(state.curves, boundaries, self.run_dir / "curves.png", f"{self.cfg.method}, {self.sequence.family}")
+        self.on_event("done", {"PER": per, "BWT": bwt, "run_dir": str(self.run_dir)})
+        return results
+
+
+class _Stop(Exception):
+    """Raised inside a phase when a stop was requested."""

@@ -1,0 +1,58 @@
+"""Continual-learning metrics (paper Eq. 14), tables and learning-curve plots as files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def per_bwt(matrix: list[list[float | None]]) -> tuple[float, float | None]:
+    """Eq. (14): PER = mean_n a[N][n]; BWT = mean_{n<N} (a[n][n] - a[N][n]) (lower = less forgetting).
+
+    ``matrix[i][j]`` is the mean return on task j after training through task i
+    (None where not evaluated). BWT is None for a single task or a missing diagonal.
+    """
+    n = len(matrix)
+    last = matrix[-1]
+    if any(v is None for v in last[:n]):
+        raise ValueError("the last row of the matrix must hold every task's return")
+    per = float(np.mean([last[j] for j in range(n)]))
+    if n < 2 or any(matrix[j][j] is None for j in range(n - 1)):
+        return per, None
+    bwt = float(np.mean([matrix[j][j] - last[j] for j in range(n - 1)]))
+    return per, bwt
+
+
+def matrix_markdown(matrix: list[list[float | None]], names: list[str]) -> str:
+    """a[i][j] as a Markdown table (rows: after task i; columns: task j)."""
+    head = "| after \\ on | " + " | ".join(names) + " |\n|---|" + "---:|" * len(names) + "\n"
+    rows = []
+    for i, row in enumerate(matrix):
+        cells = ["" if v is None else f"{v:.1f}" for v in row]
+        rows.append(f"| {names[i] if i < len(names) else i} | " + " | ".join(cells) + " |")
+    return head + "\n".join(rows) + "\n"
+
+
+def plot_curves(curves: dict[str, list[tuple[int, float]]], boundaries: list[int], path: str | Path, title: str) -> Path:
+    """Fig. 2-style learning curves: return of every task vs training step, one line per task."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, points in curves.items():
+        if points:
+            xs, ys = zip(*points)
+            ax.plot(xs, ys, marker=".", label=name)
+    for b in boundaries:
+        ax.axvline(b, color="grey", linewidth=0.6, linestyle="--")
+    ax.set_xlabel("training step (all tasks)")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,100 @@
+"""TD3+BC (Fujimoto & Gu, 2021): the per-task teacher μ_i with twin critics Q_i.
+
+Actor loss ``-λ·Q(s, μ(s)) + (μ(s) - a)²`` with ``λ = α / mean|Q|`` (α = 2.5); critics
+by clipped double-Q with target policy smoothing; defaults of REFERENCE.md. The twin
+critics are one batched :class:`~ssrl_core.networks.EnsembleMLP`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from ssrl_core.networks import EnsembleMLP, mlp, soft_update
+
+
+@dataclass(frozen=True)
+class TD3BCConfig:
+    """TD3+BC hyperparameters."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden sizes of actor and critics."""
+    actor_lr: float = 3e-4
+    """Actor learning rate."""
+    critic_lr: float = 3e-4
+    """Critic learning rate."""
+    gamma: float = 0.99
+    """Discount."""
+    tau: float = 0.005
+    """Target smoothing coefficient."""
+    policy_noise: float = 0.2
+    """Std of target policy noise."""
+    noise_clip: float = 0.5
+    """Clip of target policy noise."""
+    policy_freq: int = 2
+    """Actor (and target) update every this many critic updates."""
+    alpha: float = 2.5
+    """Weight α of the Q term: λ = α / mean|Q|."""
+
+
+@dataclass(frozen=True)
+class TD3BCLosses:
+    """Losses of one update (actor values are those of the last actor update)."""
+
+    critic: float
+    actor: float
+    bc: float
+    q_mean: float
+
+
+class TD3BC(nn.Module):
+    """Teacher μ_i and critics Q_i for one task (inputs are normalised states)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, cfg: TD3BCConfig = TD3BCConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.actor = mlp(obs_dim, act_dim, cfg.hidden, nn.Tanh())
+        self.critic = EnsembleMLP(2, obs_dim + act_dim, 1, cfg.hidden)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
+        self.steps = 0
+        self._last = (0.0, 0.0, 0.0)
+
+    def update(self, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, next_obs: torch.Tensor,
+               done: torch.Tensor) -> TD3BCLosses:
+        """One gradient step on a batch (rew and done of shape [B])."""
+        cfg = self.cfg
+        with torch.no_grad():
+            noise = (torch.randn_like(act) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+            next_act = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
+            target_q = self.critic_target(torch.cat([next_obs, next_act], -1)).min(0).values.squeeze(-1)
+            target = rew + cfg.gamma * (1.0 - done) * target_q
+        q = self.critic(torch.cat([obs, act], -1)).squeeze(-1)  # [2, B]
+        critic_loss = ((q - target) ** 2).mean(1).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.steps += 1
+        if self.steps % cfg.policy_freq == 0:
+            pi = self.actor(obs)
+            q_pi = self.critic(torch.cat([obs, pi], -1))[0].squeeze(-1)
+            lam = cfg.alpha / q_pi.abs().mean().detach().clamp_min(1e-6)
+            bc = ((pi - act) ** 2).mean()
+            actor_loss = -lam * q_pi.mean() + bc
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            soft_update(self.actor_target, self.actor, cfg.tau)
+            soft_update(self.critic_target, self.critic, cfg.tau)
+            self._last = (actor_loss.item(), bc.item(), q_pi.mean().item())
+        return TD3BCLosses(critic_loss.item(), *self._last)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Deterministic action μ(s)."""
+        return self.actor(obs)
