@@ -231,7 +231,10 @@ class ContinualLearner:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "config.json").write_text(json.dumps({"config": self.cfg.to_dict(), "bags": self.bags,
                                                               "sequence": self.sequence.to_dict()}, indent=2) + "\n")
-        state = self._restore() or RunState(task=0, phase=0, policy=MultiHeadPolicy(self.obs_dim, self.act_dim, self.cfg.policy_hidden))
+        state = self._restore()
+        if state is None:
+            set_seed(_phase_seed(self.cfg.seed, 0, 0))
+            state = RunState(task=0, phase=0, policy=MultiHeadPolicy(self.obs_dim, self.act_dim, self.cfg.policy_hidden))
         if self.cfg.method == "multitask":
             if state.phase < 1:
                 self._multitask(state)
