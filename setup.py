@@ -26,6 +26,7 @@ setup(
         "console_scripts": [
             "sim_node = ssrl_ros.sim_node:main",
             "recorder_node = ssrl_ros.recorder_node:main",
+            "learner_node = ssrl_ros.learner_node:main",
             "ssrl = ssrl_core.cli:main",
         ],
     },

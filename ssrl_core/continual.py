@@ -124,8 +124,8 @@ class LearnConfig:
                                 gan_updates=10, gan_hidden=32, iterations=1))
         elif scale == "bench":
             base = LearnConfig(
-                steps=3000, buffer_size=20, candidates=80, segment_length=100, pca_steps=50, eval_episodes=2,
-                eval_interval=1000,
+                steps=10_000, buffer_size=20, candidates=80, segment_length=100, pca_steps=50, eval_episodes=2,
+                eval_interval=2000,
                 mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
                                 cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2))
         elif scale == "paper":

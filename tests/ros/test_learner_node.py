@@ -1,0 +1,79 @@
+"""learner_node as a separate process: progress, checkpoints, serving while training, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_ros.qos import LATCHED, SENSOR
+from tests.conftest import node_executable
+from tests.learner.synthetic import write_task_folder
+from tests.rosutil import call, spin_until, stop
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def client():
+    rclpy.init()
+    node = Node("learner_test_client")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _learner(install, env, bags, run_dir, steps: int) -> subprocess.Popen:
+    args = [str(node_executable(install, "learner_node")), "--ros-args", "-p", f"bags:={bags}", "-p", "scale:=smoke",
+            "-p", f"steps:={steps}", "-p", f"run_dir:={run_dir}", "-p", "method:=ss-rl-no-mbts"]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_learner_reports_checkpoints_and_serves_while_training(colcon_install, ros_env, client, tmp_path):
+    bags = write_task_folder(tmp_path / "bags")
+    proc = _learner(colcon_install, ros_env, bags, tmp_path / "run", 600)
+    try:
+        checkpoints, kinds = [], []
+        client.create_subscription(String, "/learner/checkpoint", lambda m: checkpoints.append(m.data), LATCHED)
+        client.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: kinds.extend(s.name for s in m.status), SENSOR)
+        status = client.create_client(Trigger, "/learner_node/status")
+        assert status.wait_for_service(timeout_sec=20.0)
+        spin_until(client, lambda: any("phase_start" in k for k in kinds), 30.0, "a phase to start")
+        reply = json.loads(call(client, status, Trigger.Request(), timeout=5.0).message)
+        assert reply["running"] and not reply["done"], "the node answers while it trains"
+        spin_until(client, lambda: len(set(checkpoints)) >= 2 or (checkpoints and checkpoints[-1].endswith("task1-phase3.pt")),
+                   120.0, "the checkpoint of the last task")
+        spin_until(client, lambda: json.loads(call(client, status, Trigger.Request()).message)["done"], 60.0, "the run to finish")
+    finally:
+        out = stop(proc)
+    assert proc.returncode == 0, out
+    assert checkpoints[-1].endswith("task1-phase3.pt")
+    assert any("evaluation" in k for k in kinds) and any("checkpoint" in k for k in kinds)
+    ck = load_checkpoint(checkpoints[-1])
+    assert MultiHeadPolicy.from_checkpoint_state(ck["policy"]).tasks == [0, 1]
+    assert (tmp_path / "run" / "results.json").exists()
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_last_checkpoint(colcon_install, ros_env, client, tmp_path):
+    bags = write_task_folder(tmp_path / "bags")
+    proc = _learner(colcon_install, ros_env, bags, tmp_path / "run", 4000)
+    try:
+        checkpoints = []
+        client.create_subscription(String, "/learner/checkpoint", lambda m: checkpoints.append(m.data), LATCHED)
+        spin_until(client, lambda: bool(checkpoints), 120.0, "the first task's checkpoint")
+    finally:
+        out = stop(proc, timeout=30.0)
+    assert proc.returncode == 0, out
+    latest = load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")
+    assert latest["progress"]["task"] >= 0 and latest["progress"]["phase"] in (1, 2, 3)
+    assert not list((tmp_path / "run" / "checkpoints").glob("*.part")), "no half-written checkpoint is left"
+    assert not (tmp_path / "run" / "results.json").exists(), "the stopped run did not pretend to finish"
