@@ -27,6 +27,8 @@ setup(
             "sim_node = ssrl_ros.sim_node:main",
             "recorder_node = ssrl_ros.recorder_node:main",
             "learner_node = ssrl_ros.learner_node:main",
+            "policy_node = ssrl_ros.policy_node:main",
+            "evaluate = ssrl_ros.evaluate:main",
             "ssrl = ssrl_core.cli:main",
         ],
     },

@@ -1,7 +1,9 @@
 """The simulator that sim_node serves: one family's robot stepping through tasks.
 
-Episode ``k`` (counted over the simulator's lifetime) resets with seed ``seed + k``,
-so a run driven by the same actions is reproducible step for step.
+Episodes carry a lifetime-unique id; the k-th episode since the last task switch or
+restart resets with seed ``seed + k``, as the offline evaluator
+(:func:`ssrl_core.evaluate.episode_returns`) does, so a run driven by the same actions
+is reproducible step for step and evaluations over ROS equal offline ones.
 """
 
 from __future__ import annotations
@@ -13,6 +15,10 @@ import numpy as np
 from ssrl_core.data import Transition
 from ssrl_core.envs import DEFAULT_MAX_EPISODE_STEPS, TaskEnv
 from ssrl_core.tasks import TaskSequence, TaskSpec
+
+
+class StaleAction(ValueError):
+    """An action that answers an earlier observation (dropped in lockstep)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,7 @@ class Simulator:
         self.act_dim = int(self.env.action_space.shape[0])
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.episode = -1
+        self.episode_in_task = -1
         self.episode_return = 0.0
         self.obs = self.reset()
 
@@ -51,11 +58,22 @@ class Simulator:
         """The active task."""
         return self.env.task
 
+    @property
+    def step_index(self) -> int:
+        """Steps taken in the current episode (the step the next action makes)."""
+        return int(self.env.elapsed_steps)
+
+    def restart(self) -> np.ndarray:
+        """Start the active task over: the next episode resets with ``seed + 0``."""
+        self.episode_in_task = -1
+        return self.reset()
+
     def reset(self) -> np.ndarray:
         """Start the next episode of the active task; returns its first observation."""
         self.episode += 1
+        self.episode_in_task += 1
         self.episode_return = 0.0
-        obs, _ = self.env.reset(seed=self.seed + self.episode)
+        obs, _ = self.env.reset(seed=self.seed + self.episode_in_task)
         self.obs = np.asarray(obs, dtype=np.float64)
         return self.obs
 
@@ -67,7 +85,7 @@ class Simulator:
         """
         task = self.sequence.find(key)
         self.env.set_task(task)
-        self.reset()
+        self.restart()
         return task
 
     def check_action(self, action: np.ndarray) -> np.ndarray:
@@ -79,10 +97,16 @@ class Simulator:
             raise ValueError(f"action holds NaN or inf: {action.tolist()}")
         return action
 
+    def check_current(self, episode: float, step: float) -> None:
+        """Raise :class:`StaleAction` unless (episode, step) is where the simulation is."""
+        if (episode, step) != (self.episode, self.step_index):
+            raise StaleAction(f"action answers episode {episode:g} step {step:g}, "
+                              f"the simulation is at episode {self.episode} step {self.step_index}")
+
     def step(self, action: np.ndarray) -> StepResult:
         """One control step; resets automatically when the episode ends."""
         action = np.clip(self.check_action(action), self.env.action_space.low, self.env.action_space.high)
-        step_index = self.env.elapsed_steps
+        step_index = self.step_index
         next_obs, reward, terminated, truncated, _ = self.env.step(action)
         next_obs = np.asarray(next_obs, dtype=np.float64)
         self.episode_return += float(reward)
@@ -92,6 +116,11 @@ class Simulator:
         obs = self.reset() if done else next_obs
         self.obs = obs
         return StepResult(t, obs, ret, done)
+
+    def observation_record(self) -> list[tuple[str, np.ndarray]]:
+        """The published observation: ``obs``, then the ``task``, ``episode`` and ``step`` it belongs to."""
+        return [("obs", self.obs), ("task", np.array([self.task.index])), ("episode", np.array([self.episode])),
+                ("step", np.array([self.step_index]))]
 
     def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
         """(names, positions, velocities, actuator efforts) of the robot's joints."""

@@ -276,10 +276,11 @@ def _stitch_table(trajs: list[Trajectory], models: MBTSModels, k: int) -> tuple[
         valid = nbr != torch.as_tensor(successor[lo:hi])[:, None]
         valid &= nbr != rows[:, None]
         b, kk = nbr.shape
-        ok = credible(models.dynamics, raw[rows].repeat_interleave(kk, 0), raw[nbr.reshape(-1)],
-                      raw_next[rows].repeat_interleave(kk, 0)).reshape(b, kk)
-        better = v_all[nbr] > v_orig[rows, None]
-        admissible = valid & ok & better
+        admissible = valid & (v_all[nbr] > v_orig[rows, None])  # Principle 2 first: it is cheap
+        r_idx, c_idx = admissible.nonzero(as_tuple=True)
+        if len(r_idx):  # Principle 1 (Eq. 2) only where Principle 2 holds
+            ok = credible(models.dynamics, raw[rows[r_idx]], raw[nbr[r_idx, c_idx]], raw_next[rows[r_idx]])
+            admissible[r_idx[~ok], c_idx[~ok]] = False
         score = torch.where(admissible, v_all[nbr], torch.full_like(v_all[nbr], -torch.inf))
         best = score.argmax(1)
         has = admissible.any(1)

@@ -38,6 +38,31 @@ def vector_from_msg(msg: Float64MultiArray, size: int, what: str) -> np.ndarray:
     return values
 
 
+def record_msg(fields: Sequence[tuple[str, np.ndarray]]) -> Float64MultiArray:
+    """A message of named fields, e.g. the observation record of sim_node."""
+    arrays = [np.asarray(v, dtype=np.float64).ravel() for _, v in fields]
+    return to_multiarray([(name, a.size) for (name, _), a in zip(fields, arrays)], np.concatenate(arrays))
+
+
+def fields_from_msg(msg: Float64MultiArray) -> dict[str, np.ndarray]:
+    """Named fields of a message built by :func:`record_msg` (or a plain array: one field ``data``).
+
+    Raises:
+        ValueError: the layout does not add up to the data length.
+    """
+    data = np.asarray(msg.data, dtype=np.float64)
+    if not msg.layout.dim:
+        return {"data": data}
+    total = sum(d.size for d in msg.layout.dim)
+    if total != data.size:
+        raise ValueError(f"layout declares {total} values, message holds {data.size}")
+    out, offset = {}, 0
+    for d in msg.layout.dim:
+        out[d.label] = data[offset: offset + d.size]
+        offset += d.size
+    return out
+
+
 def transition_msg(t: Transition) -> Float64MultiArray:
     """A transition in the layout of :mod:`ssrl_core.data`."""
     return to_multiarray(layout_sizes(t.obs.size, t.action.size), pack_transition(t))

@@ -1,8 +1,9 @@
 """sim_node: a MuJoCo robot of one task family as a ROS 2 node.
 
 Topics (relative names; remap or namespace as usual):
-  in  ``action``        std_msgs/Float64MultiArray  one value per actuator, in [-1, 1]
-  out ``observation``   std_msgs/Float64MultiArray  policy observation (latched, depth 1)
+  in  ``action``        std_msgs/Float64MultiArray  one value per actuator in [-1, 1], optionally followed by
+                        the ``episode, step`` of the observation it answers (then stale actions are dropped)
+  out ``observation``   std_msgs/Float64MultiArray  fields obs (n), task, episode, step (latched, depth 1)
   out ``transition``    std_msgs/Float64MultiArray  (s, a, r, s', terminated, truncated, task, episode, step)
   out ``reward``        std_msgs/Float64            reward of the last step
   out ``joint_states``  sensor_msgs/JointState      joint positions, velocities, actuator efforts
@@ -11,11 +12,12 @@ Topics (relative names; remap or namespace as usual):
   out/in ``active_task`` lifecycle_msgs/State       id = task index, label = task name (latched)
 Services:
   ``switch_task``  lifecycle_msgs/srv/ChangeState   transition.id = task index, transition.label = task name
-  ``~/reset``      std_srvs/srv/Trigger             start a new episode
+  ``~/reset``      std_srvs/srv/Trigger             start the active task over (next episode seeded seed + 0)
 """
 
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
@@ -30,9 +32,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ssrl_core.sim import Simulator, StepResult
+from ssrl_core.sim import Simulator, StaleAction, StepResult
 from ssrl_core.tasks import TaskSequence, sample_sequence
-from ssrl_ros.messages import transition_msg, vector_msg
+from ssrl_ros.messages import fields_from_msg, record_msg, transition_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
 
 MODES = ("lockstep", "realtime")
@@ -45,7 +47,7 @@ PARAMETERS = {
     "sequence_file": ("", "JSON task sequence (e.g. bags/cheetah-vel/sequence.json); overrides sequence_seed"),
     "mode": ("lockstep", "lockstep: one physics step per received action; realtime: step at the control rate holding the last action"),
     "max_episode_steps": (1000, "episode horizon (truncation)"),
-    "seed": (0, "base seed of episode resets (episode k uses seed + k)"),
+    "seed": (0, "base seed of episode resets (the k-th episode since a switch or restart uses seed + k)"),
     "serve_switch_task": (True, "serve /switch_task and publish /active_task; false: follow /active_task of another node"),
     "publish_joint_states": (True, "publish sensor_msgs/JointState every step"),
 }
@@ -98,7 +100,13 @@ class SimNode(Node):
     # --- inputs -----------------------------------------------------------------
     def _on_action(self, msg: Float64MultiArray) -> None:
         try:
-            action = self.sim.check_action(np.asarray(msg.data))
+            fields = fields_from_msg(msg)
+            if "episode" in fields and "step" in fields:
+                self.sim.check_current(float(fields["episode"][0]), float(fields["step"][0]))
+            action = self.sim.check_action(fields.get("action", fields.get("data")))
+        except StaleAction as exc:
+            self.get_logger().debug(f"dropped stale action: {exc}")
+            return
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warn(f"rejected action ({self.rejected} so far): {exc}", throttle_duration_sec=2.0)
@@ -130,11 +138,11 @@ class SimNode(Node):
             self.get_logger().warn(f"cannot follow active_task {msg.id} {msg.label!r}: {exc}", throttle_duration_sec=2.0)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.sim.reset()
+        self.sim.restart()
         self._held = np.zeros(self.sim.act_dim)
         self._publish_start()
         response.success = True
-        response.message = f"episode {self.sim.episode} of {self.sim.task.name}"
+        response.message = json.dumps({"episode": self.sim.episode, "task": self.sim.task.index, "name": self.sim.task.name})
         return response
 
     # --- outputs ----------------------------------------------------------------
@@ -165,7 +173,7 @@ class SimNode(Node):
             js = JointState(name=names, position=pos.tolist(), velocity=vel.tolist(), effort=effort.tolist())
             js.header.stamp = self.get_clock().now().to_msg()
             self.pub_joints.publish(js)
-        self.pub_obs.publish(vector_msg("obs", self.sim.obs))
+        self.pub_obs.publish(record_msg(self.sim.observation_record()))
 
     def _publish_step(self, result: StepResult) -> None:
         t = result.transition

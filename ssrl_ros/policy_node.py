@@ -1,0 +1,232 @@
+"""policy_node: serves a learner checkpoint's multi-head policy, one task head at a time.
+
+Topics:
+  in  ``observation``        std_msgs/Float64MultiArray  sim_node's record: obs, task, episode, step
+  out ``action``             std_msgs/Float64MultiArray  fields action (m), episode, step (the observation answered)
+  out ``active_task``        lifecycle_msgs/State        the active head (latched); sim_node follows it
+  in  ``learner/checkpoint`` std_msgs/String             a new checkpoint from learner_node: hot reload
+Services:
+  ``switch_task``  lifecycle_msgs/srv/ChangeState  transition.id = task index or transition.label = task name
+  ``~/reload``     std_srvs/srv/Trigger            reload the ``checkpoint`` file (or the last announced one)
+
+Inference is a NumPy forward pass (no autograd) on the executor thread; an observation
+of another task than the active head (sent before the simulator followed a switch) is
+not answered. Loading happens on a background thread and the new policy is swapped
+in between two observations; a checkpoint that fails to load or does not match the
+observation/action sizes is refused and the old policy keeps running.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import rclpy
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import ChangeState
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.tasks import TaskSequence
+from ssrl_ros.messages import fields_from_msg, record_msg
+from ssrl_ros.qos import LATCHED, STREAM
+
+PARAMETERS = {
+    "checkpoint": ("", "learner checkpoint to serve (e.g. runs/<run>/checkpoints/latest.pt); empty: wait for the learner"),
+    "task_index": (-1, "initial head (-1: the first head of the checkpoint)"),
+    "serve_switch_task": (True, "serve /switch_task and publish /active_task; false: follow /active_task of another node"),
+    "follow_learner": (True, "hot-reload when learner_node announces a checkpoint on learner/checkpoint"),
+}
+
+
+@dataclass(frozen=True)
+class LoadedPolicy:
+    """A checkpoint ready to serve."""
+
+    path: str
+    policy: MultiHeadPolicy
+    sequence: TaskSequence
+    heads: dict[int, Callable[[np.ndarray], np.ndarray]]
+
+    @staticmethod
+    def load(path: str) -> "LoadedPolicy":
+        """Read and check a checkpoint; ValueError naming the problem."""
+        ck = load_checkpoint(path)
+        try:
+            policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
+            sequence = TaskSequence.from_dict(ck["sequence"])
+        except (KeyError, RuntimeError, TypeError) as exc:
+            raise ValueError(f"{path}: malformed checkpoint: {type(exc).__name__}: {exc}") from None
+        if not policy.tasks:
+            raise ValueError(f"{path} holds no policy head")
+        return LoadedPolicy(str(path), policy, sequence, {t: policy.numpy_head(t) for t in policy.tasks})
+
+
+class PolicyNode(Node):
+    """Answers every observation with the active head's action."""
+
+    def __init__(self) -> None:
+        super().__init__("policy_node")
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.current: LoadedPolicy | None = None
+        self.pending: LoadedPolicy | None = None
+        self.task = -1
+        self.answered = 0
+        self.skipped = 0
+        self._lock = threading.Lock()
+        self._last_announced = ""
+        self.pub_action = self.create_publisher(Float64MultiArray, "action", STREAM)
+        self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED)
+        self.create_service(Trigger, "~/reload", self._on_reload)
+        if p["serve_switch_task"]:
+            self.pub_active = self.create_publisher(State, "active_task", LATCHED)
+            self.create_service(ChangeState, "switch_task", self._on_switch)
+        else:
+            self.pub_active = None
+            self.create_subscription(State, "active_task", self._on_active_task, LATCHED)
+        if p["follow_learner"]:
+            self.create_subscription(String, "learner/checkpoint", self._on_checkpoint_notice, LATCHED)
+        if p["checkpoint"]:
+            loaded = LoadedPolicy.load(p["checkpoint"])  # a bad start-up checkpoint is an error
+            self.current = loaded
+            self.task = int(p["task_index"]) if p["task_index"] >= 0 else loaded.policy.tasks[0]
+            if self.task not in loaded.heads:
+                raise ValueError(f"{p['checkpoint']} has no head for task {self.task}; heads: {loaded.policy.tasks}")
+            self._announce()
+            self.get_logger().info(f"serving {loaded.path}: heads {loaded.policy.tasks}, active {self.task}")
+        else:
+            self.get_logger().info("no checkpoint yet: waiting for learner/checkpoint or ~/reload")
+
+    # --- control loop ------------------------------------------------------------
+    def _on_observation(self, msg: Float64MultiArray) -> None:
+        with self._lock:
+            if self.pending is not None:  # swap between two observations
+                self.current, self.pending = self.pending, None
+                self.get_logger().info(f"now serving {self.current.path}: heads {self.current.policy.tasks}")
+        if self.current is None or self.task < 0:
+            return
+        try:
+            fields = fields_from_msg(msg)
+            obs = fields.get("obs", fields.get("data"))
+            if obs is None or obs.shape != (self.current.policy.obs_dim,):
+                raise ValueError(f"observation has {0 if obs is None else obs.size} values, the policy expects "
+                                 f"{self.current.policy.obs_dim}")
+            if not np.all(np.isfinite(obs)):
+                raise ValueError("observation holds NaN or inf")
+        except ValueError as exc:
+            self.skipped += 1
+            self.get_logger().warn(f"skipped observation ({self.skipped} so far): {exc}", throttle_duration_sec=2.0)
+            return
+        if "task" in fields and int(fields["task"][0]) != self.task:
+            return  # the simulator has not followed the switch yet
+        action = self.current.heads[self.task](obs)
+        if not np.all(np.isfinite(action)):
+            self.get_logger().error("the policy produced a non-finite action; not published", throttle_duration_sec=2.0)
+            return
+        action = np.clip(action, -1.0, 1.0)
+        out = [("action", action)]
+        if "episode" in fields and "step" in fields:
+            out += [("episode", fields["episode"]), ("step", fields["step"])]
+        self.pub_action.publish(record_msg(out))
+        self.answered += 1
+
+    # --- task switching ----------------------------------------------------------
+    def _announce(self) -> None:
+        if self.pub_active is not None and self.current is not None:
+            self.pub_active.publish(State(id=self.task, label=self.current.sequence.find(self.task).name))
+
+    def _resolve(self, key: int | str) -> int:
+        if self.current is None:
+            raise ValueError("no policy is loaded")
+        task = self.current.sequence.find(key).index
+        if task not in self.current.heads:
+            raise ValueError(f"the checkpoint has no head for task {task}; heads: {self.current.policy.tasks}")
+        return task
+
+    def _on_switch(self, request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
+        try:
+            self.task = self._resolve(request.transition.label or int(request.transition.id))
+            self._announce()
+            self.get_logger().info(f"switched to head {self.task}")
+            response.success = True
+        except ValueError as exc:
+            self.get_logger().warn(f"/switch_task refused: {exc}")
+            response.success = False
+        return response
+
+    def _on_active_task(self, msg: State) -> None:
+        try:
+            self.task = self._resolve(msg.label or int(msg.id))
+        except ValueError as exc:
+            self.get_logger().warn(f"cannot follow active_task {msg.id} {msg.label!r}: {exc}", throttle_duration_sec=2.0)
+
+    # --- hot reload --------------------------------------------------------------
+    def _on_checkpoint_notice(self, msg: String) -> None:
+        if msg.data and msg.data != self._last_announced:
+            self._last_announced = msg.data
+            self._load_in_background(msg.data)
+
+    def _on_reload(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        path = self.get_parameter("checkpoint").value or self._last_announced
+        if not path:
+            response.success, response.message = False, "no checkpoint path: set the checkpoint parameter"
+            return response
+        self._load_in_background(path)
+        response.success, response.message = True, f"loading {path}"
+        return response
+
+    def _load_in_background(self, path: str) -> None:
+        threading.Thread(target=self._load, args=(path,), daemon=True, name="policy-loader").start()
+
+    def _load(self, path: str) -> None:
+        try:
+            loaded = LoadedPolicy.load(path)
+            cur = self.current
+            if cur is not None and (loaded.policy.obs_dim, loaded.policy.act_dim) != (cur.policy.obs_dim, cur.policy.act_dim):
+                raise ValueError(f"{path} is for observation/action sizes {(loaded.policy.obs_dim, loaded.policy.act_dim)}, "
+                                 f"the running policy uses {(cur.policy.obs_dim, cur.policy.act_dim)}")
+            if self.task >= 0 and self.task not in loaded.heads:
+                raise ValueError(f"{path} has no head for the active task {self.task}")
+        except ValueError as exc:
+            self.get_logger().error(f"refused checkpoint, the old policy keeps running: {exc}")
+            return
+        with self._lock:
+            self.pending = loaded
+            if self.current is None:
+                self.current, self.pending = loaded, None
+                self.task = self.task if self.task >= 0 else loaded.policy.tasks[0]
+                self._announce()
+        self.get_logger().info(f"loaded {path}; it takes over at the next observation")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run ssrl_ros policy_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PolicyNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"policy_node: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""policy_node with sim_node and recorder_node as separate processes: switching, reload, evaluation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from lifecycle_msgs.srv import ChangeState
+from rclpy.node import Node
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from ssrl_core.bag import iter_transitions
+from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
+from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_ros.messages import transition_from_msg
+from ssrl_ros.qos import LATCHED, STREAM
+from tests.conftest import node_executable
+from tests.learner.synthetic import write_task_folder
+from tests.rosutil import RecorderWatch, call, spin_until, stop
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    """A 2-head smoke checkpoint, a copy with other weights, and a broken file."""
+    base = tmp_path_factory.mktemp("ckpt")
+    bags = write_task_folder(base / "bags")
+    ContinualLearner(bags, base / "run", LearnConfig.for_scale("smoke", method="finetune", steps=100), progress=False).run()
+    good = base / "run" / "checkpoints" / "latest.pt"
+    ck = load_checkpoint(good)
+    for key, value in ck["policy"]["weights"].items():
+        if key.startswith("heads."):
+            ck["policy"]["weights"][key] = value + 0.5
+    other = save_checkpoint(base / "other" / "other.pt", {k: v for k, v in ck.items() if k != "format"})
+    broken = base / "broken.pt"
+    broken.write_bytes(good.read_bytes()[:1000])
+    return good, other, broken
+
+
+@pytest.fixture
+def client():
+    rclpy.init()
+    node = Node("policy_test_client")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _start(install, env, name, *params):
+    args = [str(node_executable(install, name)), "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _heads(path: Path) -> MultiHeadPolicy:
+    return MultiHeadPolicy.from_checkpoint_state(load_checkpoint(path)["policy"])
+
+
+def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, checkpoints, tmp_path):
+    good, other, broken = checkpoints
+    bag = tmp_path / "loop.mcap"
+    procs = {
+        "sim": _start(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "max_episode_steps:=30", "n_tasks:=2"),
+        "policy": _start(colcon_install, ros_env, "policy_node", f"checkpoint:={good}"),
+        "recorder": _start(colcon_install, ros_env, "recorder_node", f"output:={bag}"),
+    }
+    try:
+        transitions = []
+        client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(transition_from_msg(m)), STREAM)
+        notice = client.create_publisher(String, "learner/checkpoint", LATCHED)
+        bad_obs = client.create_publisher(Float64MultiArray, "observation", LATCHED)
+        switch = client.create_client(ChangeState, "switch_task")
+        reload = client.create_client(Trigger, "/policy_node/reload")
+        watch = RecorderWatch(client)
+        assert switch.wait_for_service(timeout_sec=20.0) and reload.wait_for_service(timeout_sec=20.0)
+        spin_until(client, lambda: watch.count("/task_sequence") == 1, 20.0, "the recorder to match the simulator")
+        spin_until(client, lambda: len(transitions) >= 40, 30.0, "the closed loop to run")
+
+        def request(task: int = 0, label: str = "") -> bool:
+            req = ChangeState.Request()
+            req.transition.id, req.transition.label = task, label
+            return call(client, switch, req).success
+
+        assert request(1)
+        n_switch = len(transitions)
+        spin_until(client, lambda: any(t.task == 1 for t in transitions[n_switch:]) and len(transitions) > n_switch + 40,
+                   30.0, "steps of task 1")
+        assert not request(7) and not request(label="walker-dir-0")
+        n = len(transitions)
+        spin_until(client, lambda: len(transitions) > n + 20, 20.0, "the loop to keep running after a refused switch")
+        # A malformed observation from elsewhere is skipped, never answered with NaN.
+        bad_obs.publish(Float64MultiArray(data=[float("nan")] * 3))
+        # A broken checkpoint is refused; the old policy keeps running.
+        notice.publish(String(data=str(broken)))
+        n = len(transitions)
+        spin_until(client, lambda: len(transitions) > n + 30, 20.0, "steps after the broken checkpoint")
+        n_reload = len(transitions)
+        notice.publish(String(data=str(other)))
+        spin_until(client, lambda: len(transitions) > n_reload + 60, 30.0, "steps after the good reload")
+        spin_until(client, lambda: watch.count("/transition") >= len(transitions), 20.0, "the recorder to catch up")
+    finally:
+        outs = {name: stop(p) for name, p in procs.items()}
+    assert all(p.returncode == 0 for p in procs.values()), outs
+    assert "/switch_task refused" in outs["policy"] and "refused checkpoint" in outs["policy"]
+    assert "skipped observation" in outs["policy"]
+
+    # Every recorded step's action is the output of the head of its task, old weights then new.
+    old, new = _heads(good), _heads(other)
+    recorded = list(iter_transitions(bag))
+    assert len(recorded) >= len(transitions) - 5
+    which = []
+    for t in recorded:
+        a_old = np.clip(old.numpy_head(t.task)(t.obs), -1, 1)
+        a_new = np.clip(new.numpy_head(t.task)(t.obs), -1, 1)
+        if np.array_equal(t.action, a_old):
+            which.append("old")
+        elif np.array_equal(t.action, a_new):
+            which.append("new")
+        else:
+            raise AssertionError(f"action of step {t.step} (task {t.task}) is neither head's output")
+    first_new = which.index("new")
+    assert "old" not in which[first_new:], "after the swap only the new policy acts"
+    tasks = [t.task for t in recorded]
+    k = tasks.index(1)
+    assert set(tasks[:k]) == {0} and set(tasks[k:]) == {1}, "one switch, between two steps"
+    assert recorded[k].step == 0 and recorded[k].episode == recorded[k - 1].episode + 1
+    with AnyReader([bag]) as reader:
+        assert {c.topic for c in reader.connections} >= {"/transition", "/action", "/active_task"}
+        assert sum(1 for _ in reader.messages()) > len(recorded)
+
+
+def test_closed_loop_evaluation_equals_offline(colcon_install, ros_env, checkpoints, tmp_path):
+    good, _, _ = checkpoints
+    bag = tmp_path / "eval.mcap"
+    out = subprocess.run([str(node_executable(colcon_install, "evaluate")), "--checkpoint", str(good), "--episodes", "2",
+                          "--compare-offline", "--record", str(bag)],
+                         env=ros_env, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stdout + out.stderr
+    results = json.loads(out.stdout[out.stdout.index("{"):])
+    assert sorted(results) == ["0", "1"]
+    for row in results.values():
+        np.testing.assert_allclose(row["ros_returns"], row["offline_returns"], rtol=1e-9)
+    with AnyReader([bag]) as reader:
+        n = sum(1 for c, _, _ in reader.messages() if c.topic == "/transition")
+    assert n >= 2 * 2 * 50
+    assert sum(1 for _ in iter_transitions(bag)) == n
