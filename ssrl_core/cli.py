@@ -57,6 +57,25 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from ssrl_core.checkpoint import load_checkpoint
+    from ssrl_core.evaluate import episode_returns
+    from ssrl_core.policy import MultiHeadPolicy
+    from ssrl_core.tasks import TaskSequence
+
+    ck = load_checkpoint(args.checkpoint)
+    seq = TaskSequence.from_dict(ck["sequence"])
+    policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
+    seed = args.seed if args.seed is not None else int(ck["config"]["seed"]) * 1000
+    horizon = args.max_episode_steps or int(ck["config"]["max_episode_steps"])
+    out = {}
+    for task in policy.tasks:
+        returns = episode_returns(policy.numpy_head(task), seq.find(task), args.episodes, seed, horizon)
+        out[seq.find(task).name] = {"returns": returns, "mean": sum(returns) / len(returns)}
+    print(json.dumps(out, indent=2))
+    return 0
+
+
 def _cmd_inspect(args: argparse.Namespace) -> int:
     status = 0
     for path in args.bags:
@@ -101,6 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
     _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "policy_hidden"))
     p.set_defaults(func=_cmd_learn)
+    p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")
+    p.add_argument("--checkpoint", required=True, help="checkpoint file")
+    p.add_argument("--episodes", type=int, default=5, help="episodes per head")
+    p.add_argument("--seed", type=int, default=None, help="reset seed (default: the learner's evaluation seed)")
+    p.add_argument("--max-episode-steps", type=int, default=None, help="horizon (default: the checkpoint's)")
+    p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("inspect", help="check dataset files and print their contents")
     p.add_argument("bags", nargs="+", help="MCAP files")
     p.set_defaults(func=_cmd_inspect)
