@@ -26,6 +26,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from ssrl_core.data import Transition, TransitionArrays, layout_sizes, pack_transition, unpack_transition
 from ssrl_core.msgdefs import msgdef
+from ssrl_core.tasks import TaskSequence
 
 TRANSITION_TOPIC = "/transition"
 TRANSITION_TYPE = "std_msgs/msg/Float64MultiArray"
@@ -307,14 +308,12 @@ def is_complete(path: str | Path) -> bool:
     return True
 
 
-def load_task_folder(folder: str | Path) -> tuple["TaskSequence", list[TransitionArrays]]:
+def load_task_folder(folder: str | Path) -> tuple[TaskSequence, list[TransitionArrays]]:
     """Read ``task-<i>.mcap`` of one family and quality (e.g. ``bags/cheetah-vel/mr``).
 
     Returns the task sequence recorded in the files and each task's transitions, in
     task order. Raises ValueError when files are missing or disagree on the sequence.
     """
-    from ssrl_core.tasks import TaskSequence
-
     folder = Path(folder)
     files = sorted(folder.glob("task-*.mcap"), key=lambda p: int(p.stem.split("-")[1]))
     if not files:

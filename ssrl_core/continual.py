@@ -30,10 +30,9 @@ from ssrl_core.evaluate import episode_returns
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.selection import Trajectory, pca_select, random_select, split_trajectories, top_return
+from ssrl_core.selection import pca_select, random_select, split_trajectories, top_return
 from ssrl_core.stitching import MBTSConfig, MBTSModels, stitch, train_mbts
 from ssrl_core.td3bc import TD3BC, TD3BCConfig
-from ssrl_core.tasks import TaskSequence
 
 log = logging.getLogger(__name__)
 

@@ -34,22 +34,7 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import fields_from_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
-
-
-def _wait(node: Node, cond, timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-        rclpy.spin_once(node, timeout_sec=0.05)
-
-
-def _call(node: Node, client, request, timeout: float = 10.0):
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        raise TimeoutError(f"{client.srv_name} did not answer within {timeout} s")
-    return future.result()
+from ssrl_ros.runtime import call_service, spin_until
 
 
 class Evaluator(Node):
@@ -86,13 +71,13 @@ class Evaluator(Node):
     def head_returns(self, task: int, episodes: int, timeout: float) -> list[float]:
         req = ChangeState.Request()
         req.transition.id = task
-        if not _call(self, self.switch, req).success:
+        if not call_service(self, self.switch, req).success:
             raise RuntimeError(f"/switch_task refused task {task}")
-        _wait(self, lambda: self.obs_task == task, timeout, f"sim_node to follow task {task}")
-        start = json.loads(_call(self, self.reset, Trigger.Request()).message)["episode"]
+        spin_until(self, lambda: self.obs_task == task, timeout, f"sim_node to follow task {task}")
+        start = json.loads(call_service(self, self.reset, Trigger.Request()).message)["episode"]
         def mine() -> list[dict[str, str]]:
             return [e for e in self.ends if int(e["episode"]) >= start and int(e["task"]) == task]
-        _wait(self, lambda: len(mine()) >= episodes, timeout, f"{episodes} episodes of task {task}")
+        spin_until(self, lambda: len(mine()) >= episodes, timeout, f"{episodes} episodes of task {task}")
         return [float(e["return"]) for e in mine()[:episodes]]
 
 
@@ -138,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         if not node.switch.wait_for_service(timeout_sec=30.0) or not node.reset.wait_for_service(timeout_sec=30.0):
             raise TimeoutError("policy_node's /switch_task or sim_node's /sim_node/reset did not appear")
         if args.record:
-            _wait(node, lambda: node.recorded.get("/task_sequence", 0) >= 1, 30.0, "recorder_node to match sim_node")
+            spin_until(node, lambda: node.recorded.get("/task_sequence", 0) >= 1, 30.0, "recorder_node to match sim_node")
         for task in policy.tasks:
             t = time.time()
             ros = node.head_returns(task, args.episodes, args.timeout)
@@ -151,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
             results[str(task)] = row
         if args.record:
             seen = node.transitions
-            _wait(node, lambda: node.recorded.get("/transition", 0) >= seen, 60.0, "recorder_node to write the run")
+            spin_until(node, lambda: node.recorded.get("/transition", 0) >= seen, 60.0, "recorder_node to write the run")
     except (TimeoutError, RuntimeError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         status = 1

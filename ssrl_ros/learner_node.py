@@ -20,16 +20,15 @@ import threading
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ssrl_core.continual import ContinualLearner, LearnConfig
 from ssrl_ros.qos import LATCHED, SENSOR
+from ssrl_ros.runtime import run_node
 
 PARAMETERS = {
     "bags": ("bags/cheetah-vel/mr", "folder with task-<i>.mcap of one family and quality"),
@@ -150,26 +149,14 @@ class LearnerNode(Node):
         return response
 
 
+def _on_exit(node: LearnerNode) -> None:
+    node.stop()
+    print(f"learner_node: stopped; checkpoints in {node.run_dir / 'checkpoints'}", file=sys.stderr)
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ssrl_ros learner_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LearnerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"learner_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.stop()
-            print(f"learner_node: stopped; checkpoints in {node.run_dir / 'checkpoints'}", file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(LearnerNode, "learner_node", args, on_exit=_on_exit)
 
 if __name__ == "__main__":
     sys.exit(main())

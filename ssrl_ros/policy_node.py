@@ -24,11 +24,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import rclpy
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -38,6 +36,7 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import fields_from_msg, record_msg
 from ssrl_ros.qos import LATCHED, STREAM
+from ssrl_ros.runtime import run_node
 
 PARAMETERS = {
     "checkpoint": ("", "learner checkpoint to serve (e.g. runs/<run>/checkpoints/latest.pt); empty: wait for the learner"),
@@ -211,22 +210,7 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ssrl_ros policy_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"policy_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(PolicyNode, "policy_node", args)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -12,11 +12,9 @@ from __future__ import annotations
 import json
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -24,6 +22,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from ssrl_core.bag import BagWriter
 from ssrl_ros.qos import LATCHED, STREAM
+from ssrl_ros.runtime import run_node
 
 TOPIC_TYPES = {
     "transition": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
@@ -98,23 +97,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ssrl_ros recorder_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"recorder_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.finish()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(RecorderNode, "recorder_node", args, on_exit=lambda node: node.finish())
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -21,12 +21,10 @@ import json
 import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -36,6 +34,7 @@ from ssrl_core.sim import Simulator, StaleAction, StepResult
 from ssrl_core.tasks import TaskSequence, sample_sequence
 from ssrl_ros.messages import fields_from_msg, record_msg, transition_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
+from ssrl_ros.runtime import run_node
 
 MODES = ("lockstep", "realtime")
 
@@ -188,22 +187,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ssrl_ros sim_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"sim_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(SimNode, "sim_node", args)
 
 if __name__ == "__main__":
     sys.exit(main())

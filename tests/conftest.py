@@ -39,6 +39,19 @@ def ros_env(colcon_install) -> dict[str, str]:
     return env
 
 
+@pytest.fixture
+def client():
+    """A ROS node in the test process, to drive and watch the nodes under test."""
+    import rclpy
+    from rclpy.node import Node
+
+    rclpy.init()
+    node = Node("test_client")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
 def node_executable(install: Path, name: str) -> Path:
     """Path that ``ros2 run ssrl_ros <name>`` executes."""
     return install / "ssrl_ros" / "lib" / "ssrl_ros" / name

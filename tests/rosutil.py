@@ -1,32 +1,22 @@
-"""Helpers for tests that drive real nodes in other processes (waits with timeouts)."""
+"""Helpers for tests that drive real nodes in other processes."""
 
 from __future__ import annotations
 
 import signal
 import subprocess
-import time
-from typing import Callable
+from pathlib import Path
 
-import rclpy
 from rclpy.node import Node
 
-
-def spin_until(node: Node, cond: Callable[[], bool], timeout: float, what: str) -> None:
-    """Spin ``node`` until ``cond()`` holds; fail naming ``what`` after ``timeout`` seconds."""
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
-        rclpy.spin_once(node, timeout_sec=0.05)
+from tests.conftest import node_executable
 
 
-def call(node: Node, client, request, timeout: float = 10.0):
-    """Call a service and return its response."""
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        raise TimeoutError(f"service {client.srv_name} did not answer in {timeout} s")
-    return future.result()
+def start_node(install: Path, env: dict[str, str], name: str, *params: str) -> subprocess.Popen:
+    """Start ``install/ssrl_ros/lib/ssrl_ros/<name>`` with ``-p`` parameters, output captured."""
+    args = [str(node_executable(install, name)), "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0) -> str:

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from ssrl_core.bag import BagError, BagWriter, encode_float64_multiarray, is_complete, iter_transitions, read_info, read_transitions
+from ssrl_core.bag import (
+    BagError,
+    BagWriter,
+    encode_float64_multiarray,
+    is_complete,
+    iter_transitions,
+    read_info,
+    read_transitions,
+)
 from ssrl_core.data import Transition, layout_sizes, pack_transition
 
 

@@ -6,35 +6,25 @@ import json
 import subprocess
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_ros.qos import LATCHED, SENSOR
-from tests.conftest import node_executable
+from ssrl_ros.runtime import call_service as call
+from ssrl_ros.runtime import spin_until
 from tests.learner.synthetic import write_task_folder
-from tests.rosutil import call, spin_until, stop
+from tests.rosutil import start_node, stop
 
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture
-def client():
-    rclpy.init()
-    node = Node("learner_test_client")
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
-
 
 def _learner(install, env, bags, run_dir, steps: int) -> subprocess.Popen:
-    args = [str(node_executable(install, "learner_node")), "--ros-args", "-p", f"bags:={bags}", "-p", "scale:=smoke",
-            "-p", f"steps:={steps}", "-p", f"run_dir:={run_dir}", "-p", "method:=ss-rl-no-mbts"]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return start_node(install, env, "learner_node", f"bags:={bags}", "scale:=smoke", f"steps:={steps}", f"run_dir:={run_dir}",
+                      "method:=ss-rl-no-mbts")
 
 
 def test_learner_reports_checkpoints_and_serves_while_training(colcon_install, ros_env, client, tmp_path):

@@ -8,9 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from lifecycle_msgs.srv import ChangeState
-from rclpy.node import Node
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -21,9 +19,11 @@ from ssrl_core.continual import ContinualLearner, LearnConfig
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_ros.messages import transition_from_msg
 from ssrl_ros.qos import LATCHED, STREAM
+from ssrl_ros.runtime import call_service as call
+from ssrl_ros.runtime import spin_until
 from tests.conftest import node_executable
 from tests.learner.synthetic import write_task_folder
-from tests.rosutil import RecorderWatch, call, spin_until, stop
+from tests.rosutil import RecorderWatch, start_node, stop
 
 pytestmark = pytest.mark.ros
 
@@ -45,20 +45,7 @@ def checkpoints(tmp_path_factory):
     return good, other, broken
 
 
-@pytest.fixture
-def client():
-    rclpy.init()
-    node = Node("policy_test_client")
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
 
-
-def _start(install, env, name, *params):
-    args = [str(node_executable(install, name)), "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def _heads(path: Path) -> MultiHeadPolicy:
@@ -69,9 +56,9 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
     good, other, broken = checkpoints
     bag = tmp_path / "loop.mcap"
     procs = {
-        "sim": _start(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "max_episode_steps:=30", "n_tasks:=2"),
-        "policy": _start(colcon_install, ros_env, "policy_node", f"checkpoint:={good}"),
-        "recorder": _start(colcon_install, ros_env, "recorder_node", f"output:={bag}"),
+        "sim": start_node(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "max_episode_steps:=30", "n_tasks:=2"),
+        "policy": start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}"),
+        "recorder": start_node(colcon_install, ros_env, "recorder_node", f"output:={bag}"),
     }
     try:
         transitions = []

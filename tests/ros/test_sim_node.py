@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-from pathlib import Path
-
 import numpy as np
 import pytest
 import rclpy
@@ -19,8 +16,9 @@ from ssrl_core.sim import Simulator
 from ssrl_core.tasks import sample_sequence
 from ssrl_ros.messages import transition_from_msg, vector_msg
 from ssrl_ros.qos import LATCHED, STREAM
-from tests.conftest import node_executable
-from tests.rosutil import RecorderWatch, call, spin_until, stop
+from ssrl_ros.runtime import call_service as call
+from ssrl_ros.runtime import spin_until
+from tests.rosutil import RecorderWatch, start_node, stop
 
 pytestmark = pytest.mark.ros
 
@@ -28,20 +26,7 @@ EPISODE_STEPS = 40
 SEED = 3
 
 
-@pytest.fixture
-def client():
-    rclpy.init()
-    node = Node("test_client")
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
 
-
-def _start(install: Path, env: dict, name: str, *params: str) -> subprocess.Popen:
-    args = [str(node_executable(install, name)), "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def _switch(client: Node, srv, index: int = 0, label: str = "") -> bool:
@@ -53,9 +38,9 @@ def _switch(client: Node, srv, index: int = 0, label: str = "") -> bool:
 
 def test_lockstep_switch_record_and_read_back(colcon_install, ros_env, client, tmp_path):
     bag = tmp_path / "run.mcap"
-    sim = _start(colcon_install, ros_env, "sim_node", "family:=cheetah-vel", f"max_episode_steps:={EPISODE_STEPS}",
+    sim = start_node(colcon_install, ros_env, "sim_node", "family:=cheetah-vel", f"max_episode_steps:={EPISODE_STEPS}",
                  f"seed:={SEED}")
-    rec = _start(colcon_install, ros_env, "recorder_node", f"output:={bag}")
+    rec = start_node(colcon_install, ros_env, "recorder_node", f"output:={bag}")
     try:
         transitions, active = [], []
         client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(transition_from_msg(m)), STREAM)
@@ -143,7 +128,7 @@ def test_lockstep_switch_record_and_read_back(colcon_install, ros_env, client, t
 
 def test_follower_sim_tracks_active_task(colcon_install, ros_env, client):
     """With serve_switch_task:=false, sim_node switches when another node publishes /active_task."""
-    sim = _start(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "family:=ant-dir")
+    sim = start_node(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "family:=ant-dir")
     try:
         transitions = []
         client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(transition_from_msg(m)), STREAM)

@@ -1,0 +1,54 @@
+"""What every node and ROS client of this package shares: the main loop and waiting with timeouts."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None,
+             on_exit: Callable[[Node], None] | None = None) -> int:
+    """Init rclpy, spin the node ``make()`` until Ctrl-C or shutdown, clean up; exit code.
+
+    A ValueError while building the node (a bad parameter) is printed and gives 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            if on_exit is not None:
+                on_exit(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def spin_until(node: Node, cond: Callable[[], bool], timeout: float, what: str) -> None:
+    """Spin ``node`` until ``cond()`` holds; TimeoutError naming ``what`` after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def call_service(node: Node, client: Any, request: Any, timeout: float = 10.0) -> Any:
+    """Call a service from ``node`` and return the response; TimeoutError when it does not answer."""
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
+    return future.result()
