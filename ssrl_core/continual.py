@@ -11,6 +11,7 @@ phase being seeded from (seed, task, phase), reaches the same result.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import logging
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 
 from ssrl_core.bag import load_task_folder
+from ssrl_core.baselines import BaselineConfig, TaskContext, make_method
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.data import TransitionArrays
 from ssrl_core.dynamics import DynamicsConfig
@@ -30,14 +32,15 @@ from ssrl_core.evaluate import episode_returns
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.selection import pca_select, random_select, split_trajectories, top_return
-from ssrl_core.stitching import MBTSConfig, MBTSModels, stitch, train_mbts
+from ssrl_core.selection import split_trajectories
+from ssrl_core.stitching import MBTSConfig
 from ssrl_core.td3bc import TD3BC, TD3BCConfig
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ss-rl", "finetune", "multitask", "vanilla-er", "ss-rl-no-pca", "ss-rl-no-mbts")
-"""Learners of this loop: SS-RL, its ablations, and the Finetune / Multitask bounds."""
+METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
+           "ss-rl-no-mbts")
+"""Learners of this loop: SS-RL, the baselines of the paper and the ablations (``ssrl_core.baselines``)."""
 PHASES = (1, 2, 3)
 
 
@@ -46,7 +49,7 @@ class LearnConfig:
     """Settings of one continual offline run (saved beside every checkpoint and result)."""
 
     method: str = "ss-rl"
-    """ss-rl, finetune (λ_r = 0, no buffers), multitask (all tasks at once), vanilla-er, ss-rl-no-pca, ss-rl-no-mbts."""
+    """ss-rl, finetune, multitask (all tasks at once), ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000
@@ -77,6 +80,8 @@ class LearnConfig:
     """TD3+BC settings of the teachers μ_i."""
     mbts: MBTSConfig = field(default_factory=MBTSConfig)
     """Stitching models and stitching."""
+    baselines: BaselineConfig = field(default_factory=BaselineConfig)
+    """Settings of EWC, PackNet and the generative-replay baselines."""
     policy_lr: float = 3e-4
     """Adam learning rate of π."""
     threads: int = 1
@@ -107,6 +112,7 @@ class LearnConfig:
         m["dynamics"] = DynamicsConfig(**{**m["dynamics"], "hidden": tuple(m["dynamics"]["hidden"])})
         m["value_hidden"] = tuple(m["value_hidden"])
         d["mbts"] = MBTSConfig(**m)
+        d["baselines"] = BaselineConfig(**d.get("baselines", {}))
         d["policy_hidden"] = tuple(d["policy_hidden"])
         return LearnConfig(**d)
 
@@ -120,13 +126,16 @@ class LearnConfig:
                 teacher=TD3BCConfig(hidden=(64, 64)),
                 mbts=MBTSConfig(dynamics=DynamicsConfig(members=3, elites=2, hidden=(32, 32), max_updates=60, eval_every=30),
                                 value_updates=60, value_hidden=(32, 32), cvae_updates=60, cvae_hidden=32,
-                                gan_updates=10, gan_hidden=32, iterations=1))
+                                gan_updates=10, gan_hidden=32, iterations=1),
+                baselines=BaselineConfig(ewc_samples=16, generator_updates=40, generator_hidden=32, generated_pool=256,
+                                         tdgr_horizon=8, diffusion_steps=10, cril_rollout=5))
         elif scale == "bench":
             base = LearnConfig(
                 steps=10_000, buffer_size=20, candidates=80, segment_length=100, pca_steps=50, eval_episodes=2,
                 eval_interval=2000,
                 mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
-                                cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2))
+                                cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2),
+                baselines=BaselineConfig(generator_updates=2000, generator_hidden=256, generated_pool=4096))
         elif scale == "paper":
             base = LearnConfig()
         else:
@@ -146,7 +155,6 @@ class RunState:
     curves: dict[str, list[tuple[int, float]]] = field(default_factory=dict)
     stitching: dict[str, dict[str, float]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
-    mbts: MBTSModels | None = None
 
 
 Event = Callable[[str, dict[str, Any]], None]
@@ -181,6 +189,7 @@ class ContinualLearner:
         self.obs_dim = int(self.data[0].obs.shape[1])
         self.act_dim = int(self.data[0].actions.shape[1])
         self.trajectories = [split_trajectories(d, cfg.segment_length) for d in self.data]
+        self.method = make_method(cfg, self.obs_dim, self.act_dim) if cfg.method != "multitask" else None
         self.stopped = False
 
     # --- checkpoints -------------------------------------------------------------
@@ -199,7 +208,7 @@ class ContinualLearner:
             "progress": {"task": state.task, "phase": state.phase},
             "buffers": {str(k): {"obs": torch.from_numpy(o), "actions": torch.from_numpy(a)} for k, (o, a) in state.buffers.items()},
             "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings},
-            "mbts": state.mbts.state() if state.mbts is not None else None,
+            "method_state": self.method.state() if self.method is not None else {},
         }
 
     def _restore(self) -> RunState | None:
@@ -218,8 +227,9 @@ class ContinualLearner:
             buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
             matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
             stitching=res["stitching"], timings=res["timings"],
-            mbts=MBTSModels.from_state(ck["mbts"], self.cfg.mbts) if ck.get("mbts") else None,
         )
+        if self.method is not None:
+            self.method.load_state(ck["method_state"])
         log.info("resuming after task %d phase %d from %s", state.task, state.phase, latest)
         return state
 
@@ -259,24 +269,26 @@ class ContinualLearner:
         return self._write_results(state)
 
     def _phase(self, state: RunState, task: int, phase: int) -> None:
-        name = {1: "policy training", 2: "stitching models", 3: "stitching, selection, evaluation"}[phase]
+        name = {1: "policy training", 2: "task models", 3: "memory, evaluation"}[phase]
         self.on_event("phase_start", {"task": task, "phase": phase, "name": name})
         start = time.time()
         set_seed(_phase_seed(self.cfg.seed, task, phase))
-        method = self.cfg.method
         if phase == 1:
             self._phase1(state, task)
-        elif phase == 2 and method in ("ss-rl", "ss-rl-no-pca"):
-            state.mbts = train_mbts(self.trajectories[task], self.cfg.mbts, _phase_seed(self.cfg.seed, task, phase),
-                                    self._bar(self._mbts_budget(), f"task {task} MBTS"))
-        elif phase == 3:
+        elif phase == 2:
+            stats = self.method.train_models(self._context(state, task, phase, progress=self._bar(self._model_budget(), f"task {task} models")))
+            if stats:
+                state.stitching.setdefault(self.sequence[task].name, {}).update(stats)
+        else:
             self._phase3(state, task)
         state.timings[f"task{task}_phase{phase}_s"] = round(time.time() - start, 2)
         self.on_event("phase_end", {"task": task, "phase": phase, "name": name, "seconds": state.timings[f"task{task}_phase{phase}_s"]})
 
-    def _mbts_budget(self) -> int:
-        m = self.cfg.mbts
-        return m.dynamics.max_updates + m.value_updates + m.cvae_updates + m.gan_updates
+    def _model_budget(self) -> int:
+        m, b = self.cfg.mbts, self.cfg.baselines
+        if getattr(self.method, "stitches", False):
+            return m.dynamics.max_updates + m.value_updates + m.cvae_updates + m.gan_updates
+        return 2 * b.generator_updates
 
     def _bar(self, total: int, desc: str):
         if not self.progress:
@@ -292,72 +304,84 @@ class ContinualLearner:
                 torch.as_tensor(d.rewards, dtype=torch.float32), torch.from_numpy(norm(d.next_obs)),
                 torch.as_tensor(d.terminated, dtype=torch.float32))
 
+    def _context(self, state: RunState, task: int, phase: int, **extra: Any) -> TaskContext:
+        assert state.policy is not None
+        norm = state.policy.normalizers.get(task) or Normalizer.fit(self.data[task].obs)
+        o, a, *_ = self._tensors(task, norm)
+        return TaskContext(task=task, n_tasks=len(self.sequence), steps=self.cfg.steps, batch_size=self.cfg.batch_size,
+                           obs=o, actions=a, trajectories=self.trajectories[task],
+                           generator=torch.Generator().manual_seed(_phase_seed(self.cfg.seed, task, 10 + phase)),
+                           seed=_phase_seed(self.cfg.seed, task, phase), max_episode_steps=self.cfg.max_episode_steps, **extra)
+
     def _phase1(self, state: RunState, task: int) -> None:
-        """Algorithm 1, Phase 1: TD3+BC on D_i and π by Eq. (13), in one loop."""
-        cfg, policy = self.cfg, state.policy
-        assert policy is not None
+        """Algorithm 1, Phase 1: TD3+BC on D_i and π by Eq. (13) (plus the method's terms), in one loop."""
+        cfg, policy, method = self.cfg, state.policy, self.method
+        assert policy is not None and method is not None
         norm = Normalizer.fit(self.data[task].obs)
+        previous = copy.deepcopy(policy).requires_grad_(False) if policy.tasks else None
         if str(task) not in policy.heads:
             policy.add_head(task, norm)
         teacher = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
         opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
         o, a, r, o2, d = self._tensors(task, norm)
-        lam = 0.0 if cfg.method == "finetune" else cfg.lambda_r
+        lam = cfg.lambda_r if method.rehearsal else 0.0
         replay = {j: (torch.from_numpy(policy.normalizers[j](bo)), torch.as_tensor(ba, dtype=torch.float32))
                   for j, (bo, ba) in state.buffers.items() if j < task} if lam > 0 else {}
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, task, 1))
         bar = self._bar(cfg.steps, f"task {task} phase 1")
         offset = task * cfg.steps
-        for step in range(1, cfg.steps + 1):
-            if self.should_stop():
-                self.stopped = True
-                raise _Stop()
+
+        def update(train_teacher: bool) -> None:
             i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
-            teacher.update(o[i], a[i], r[i], o2[i], d[i])
+            if train_teacher:
+                teacher.update(o[i], a[i], r[i], o2[i], d[i])
             loss = ((policy(o[i], task) - teacher.act(o[i])) ** 2).mean()  # Eq. (13), first term
             if replay:
                 old = sum(((policy(bo[k], j) - ba[k]) ** 2).mean()
                           for j, (bo, ba) in replay.items()
                           for k in [torch.randint(len(bo), (cfg.batch_size,), generator=gen)])
                 loss = loss + lam * old / len(replay)  # Eq. (13), replay term
+            loss = method.extra_loss(policy, ctx, loss)
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            method.before_step(policy)
             opt.step()
+
+        def distill(steps: int) -> None:
+            for _ in range(steps):
+                update(train_teacher=False)
+
+        ctx = self._context(state, task, 1, previous=previous, distill=distill)
+        method.begin_task(policy, ctx)
+        for step in range(1, cfg.steps + 1):
+            if self.should_stop():
+                self.stopped = True
+                raise _Stop()
+            update(train_teacher=True)
             if bar is not None:
                 bar(1)
             if step % cfg.eval_interval == 0 or step == cfg.steps:
                 self._curve_point(state, offset + step, upto=task)
+        method.end_phase1(policy, ctx)
 
     def _curve_point(self, state: RunState, global_step: int, upto: int) -> None:
         assert state.policy is not None
         for j in range(upto + 1):
-            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], 1,
+            ret = float(np.mean(episode_returns(self._act(state, j), self.sequence[j], 1,
                                                 10_000 + self.cfg.seed, self.cfg.max_episode_steps)))
             state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
 
+    def _act(self, state: RunState, task: int):
+        assert state.policy is not None
+        return self.method.act_fn(state.policy, task) if self.method is not None else state.policy.numpy_head(task)
+
     def _phase3(self, state: RunState, task: int) -> None:
-        """Algorithm 1, Phase 3: stitch D_i, select B_i, then evaluate every head so far."""
-        cfg, method = self.cfg, self.cfg.method
-        original = self.trajectories[task]
-        pool = original
-        if method in ("ss-rl", "ss-rl-no-pca") and state.mbts is not None:
-            result = stitch(original, state.mbts, cfg.mbts)
-            stitched = [t for t in result.trajectories if t.stitched]
-            pool = original + stitched  # D_i ∪ D̂_i (unchanged trajectories counted once)
-            state.stitching[self.sequence[task].name] = {
-                "events": result.events, "replaced": result.replaced, "trajectories": len(original),
-                "return_D": result.return_before, "return_D_hat": result.return_after, **state.mbts.stats}
-            state.mbts = None
-        n = cfg.buffer_size
-        if method in ("ss-rl", "ss-rl-no-mbts"):
-            chosen = pca_select(pool, n, cfg.candidates, cfg.pca_steps, cfg.pca_components, _phase_seed(cfg.seed, task, 3))
-        elif method == "ss-rl-no-pca":
-            chosen = top_return(pool, n)
-        elif method == "vanilla-er":
-            chosen = random_select(pool, n, _phase_seed(cfg.seed, task, 3))
-        else:
-            chosen = []
+        """Algorithm 1, Phase 3: the method's memory of the task (SS-RL: stitch, select B_i), then evaluation."""
+        assert state.policy is not None and self.method is not None
+        pool, chosen, stats = self.method.build_memory(state.policy, self._context(state, task, 3))
+        if stats:
+            state.stitching.setdefault(self.sequence[task].name, {}).update(stats)
         if chosen:
             state.buffers[task] = (np.concatenate([pool[c].obs for c in chosen]), np.concatenate([pool[c].actions for c in chosen]))
         self._evaluate_row(state, task)
@@ -366,7 +390,7 @@ class ContinualLearner:
         assert state.policy is not None
         row: list[float | None] = [None] * len(self.sequence)
         for j in range(task + 1):
-            row[j] = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
+            row[j] = float(np.mean(episode_returns(self._act(state, j), self.sequence[j], self.cfg.eval_episodes,
                                                    self.cfg.seed * 1000, self.cfg.max_episode_steps)))
         while len(state.matrix) <= task:
             state.matrix.append([None] * len(self.sequence))
@@ -428,10 +452,10 @@ class ContinualLearner:
         md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n",
               f"PER = {per:.1f}, BWT = {'–' if bwt is None else f'{bwt:.1f}'}\n",
               "a[i][j]: mean return on task j after training through task i\n", matrix_markdown(state.matrix, names)]
-        if state.stitching:
+        if any("events" in v for v in state.stitching.values()):
             md.append("\n| task | stitching events | trajectories replaced | mean return D | mean return D̂ |\n|---|---:|---:|---:|---:|\n")
             md += [f"| {k} | {v['events']} | {v['replaced']} / {v['trajectories']} | {v['return_D']:.1f} | {v['return_D_hat']:.1f} |\n"
-                   for k, v in state.stitching.items()]
+                   for k, v in state.stitching.items() if "events" in v]
         (self.run_dir / "results.md").write_text("".join(md))
         boundaries = [self.cfg.steps * (i + 1) for i in range(len(self.sequence) - 1)] if self.cfg.method != "multitask" else []
         plot_curves(state.curves, boundaries, self.run_dir / "curves.png", f"{self.cfg.method}, {self.sequence.family}")

@@ -1,0 +1,29 @@
+"""Continual-learning methods plugged into the loop of :mod:`ssrl_core.continual`, one file each."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ssrl_core.baselines.base import BaselineConfig, ContinualMethod, TaskContext
+from ssrl_core.baselines.cril import CRIL
+from ssrl_core.baselines.ewc import EWC
+from ssrl_core.baselines.generative import DGR
+from ssrl_core.baselines.packnet import PackNet
+from ssrl_core.baselines.replay import SSRL, SSRLNoMBTS, SSRLNoPCA, VanillaER
+from ssrl_core.baselines.tdgr import TDGR
+
+SEQUENTIAL = {cls.name: cls for cls in (SSRL, ContinualMethod, EWC, PackNet, DGR, TDGR, CRIL, VanillaER, SSRLNoPCA, SSRLNoMBTS)}
+"""Methods that learn the tasks one after another (Multitask is the loop's joint mode)."""
+
+
+def make_method(cfg: Any, obs_dim: int, act_dim: int) -> ContinualMethod:
+    """The method object named by ``cfg.method``."""
+    cls = SEQUENTIAL[cfg.method]
+    if cls is CRIL:
+        return CRIL(cfg, obs_dim, act_dim)
+    if cls in (DGR, TDGR):
+        return cls(cfg, obs_dim)
+    return cls(cfg)
+
+
+__all__ = ["BaselineConfig", "ContinualMethod", "TaskContext", "SEQUENTIAL", "make_method"]

@@ -1,0 +1,117 @@
+"""The hooks a continual-learning method plugs into the loop of :mod:`ssrl_core.continual`.
+
+The default hooks are Finetune's: no protection of earlier tasks. A method overrides
+only what it needs; each hook returns values instead of mutating the loop's state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.selection import Trajectory
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """Settings of the baselines (REFERENCE.md defaults where it has them)."""
+
+    ewc_lambda: float = 1e4
+    """EWC penalty coefficient (Continual World uses about 1e4)."""
+    ewc_samples: int = 256
+    """States of the task whose squared per-sample gradients estimate the Fisher information."""
+    packnet_retrain_fraction: float = 0.1
+    """PackNet: retraining updates after pruning, as a fraction of the phase-1 updates."""
+    generator_updates: int = 2000
+    """Updates of each generative-replay model (VAE, diffusion, dynamics)."""
+    generator_hidden: int = 256
+    """Hidden width of the generative models."""
+    generated_pool: int = 4096
+    """Generated states per earlier task, drawn once when a task starts."""
+    dgr_ratio: float = 0.85
+    """DGR: weight r of the generated replay in (1 - r)·L_new + r·L_replay."""
+    tdgr_ratio: float = 0.9
+    """t-DGR: the same weight."""
+    cril_ratio: float = 0.85
+    """CRIL: the same weight."""
+    tdgr_horizon: int = 16
+    """t-DGR: steps per generated trajectory segment."""
+    diffusion_steps: int = 50
+    """t-DGR: denoising steps."""
+    cril_rollout: int = 10
+    """CRIL: steps of each model rollout from a generated start state."""
+
+
+@dataclass
+class TaskContext:
+    """What a hook may use about the task being learned."""
+
+    task: int
+    n_tasks: int
+    steps: int
+    batch_size: int
+    obs: torch.Tensor
+    """Normalised states of D_task."""
+    actions: torch.Tensor
+    trajectories: list[Trajectory]
+    generator: torch.Generator
+    seed: int
+    max_episode_steps: int
+    previous: MultiHeadPolicy | None = None
+    """π as it was before this task (frozen), for labelling generated states."""
+    distill: Callable[[int], None] | None = None
+    """Phase 1 only: run more Eq. (13) updates against the teacher."""
+    progress: Callable[[int], Any] | None = None
+    stats: dict[str, float] = field(default_factory=dict)
+
+
+class ContinualMethod:
+    """Finetune: train every task in turn with nothing to protect the earlier ones."""
+
+    name = "finetune"
+    rehearsal = False
+    """Whether Eq. (13)'s replay term over stored buffers B_j applies."""
+
+    def __init__(self, cfg: Any):
+        self.cfg = cfg
+
+    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        """Before phase 1 of a task."""
+
+    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
+        """The phase-1 loss of π given Eq. (13)'s (a penalty or generated replay may be added)."""
+        return new_loss
+
+    def before_step(self, policy: MultiHeadPolicy) -> None:
+        """After backward, before the optimiser step (e.g. to zero frozen gradients)."""
+
+    def end_phase1(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        """After phase 1, while the teacher still exists (``ctx.distill``)."""
+
+    def train_models(self, ctx: TaskContext) -> dict[str, float]:
+        """Phase 2: the method's own models of the task; returns statistics."""
+        return {}
+
+    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
+        """Phase 3: (trajectory pool, indices kept in B_task, statistics)."""
+        return ctx.trajectories, [], {}
+
+    def act_fn(self, policy: MultiHeadPolicy, task: int) -> Callable[[np.ndarray], np.ndarray]:
+        """The function that acts for head ``task`` in evaluation."""
+        return policy.numpy_head(task)
+
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint must keep of the method (tensors and plain values)."""
+        return {}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`state`."""
+
+
+def sample(x: torch.Tensor, n: int, gen: torch.Generator) -> torch.Tensor:
+    """``n`` rows of ``x`` drawn uniformly with replacement."""
+    return x[torch.randint(len(x), (n,), generator=gen)]

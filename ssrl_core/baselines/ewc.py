@@ -1,0 +1,57 @@
+"""EWC (Kirkpatrick et al., 2017): a quadratic penalty on the shared trunk weighted by Fisher information.
+
+After each task, the diagonal Fisher of π's shared parameters is estimated from squared
+per-sample gradients of the behaviour-cloning log-likelihood (Gaussian, unit variance)
+on the task's states; Fishers add up over tasks. Later tasks minimise
+``L + λ/2 Σ F (θ - θ*)²`` with θ* the parameters after the previous task. Heads are not
+penalised: each task owns its own.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from ssrl_core.baselines.base import ContinualMethod, TaskContext
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.selection import Trajectory
+
+
+class EWC(ContinualMethod):
+    """Elastic weight consolidation on the trunk π_s."""
+
+    name = "ewc"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.fisher: dict[str, torch.Tensor] = {}
+        self.anchor: dict[str, torch.Tensor] = {}
+
+    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
+        if not self.fisher:
+            return new_loss
+        penalty = sum((self.fisher[n] * (p - self.anchor[n]) ** 2).sum() for n, p in policy.trunk.named_parameters())
+        return new_loss + 0.5 * self.cfg.baselines.ewc_lambda * penalty
+
+    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
+        n = min(self.cfg.baselines.ewc_samples, len(ctx.obs))
+        idx = torch.randperm(len(ctx.obs), generator=ctx.generator)[:n]
+        fisher = {name: torch.zeros_like(p) for name, p in policy.trunk.named_parameters()}
+        for i in idx:
+            policy.zero_grad(set_to_none=True)
+            # log N(a | π(s), I) up to a constant: its score is the gradient of -0.5 (π(s) - a)².
+            (0.5 * ((policy(ctx.obs[i:i + 1], ctx.task) - ctx.actions[i:i + 1]) ** 2).sum()).backward()
+            for name, p in policy.trunk.named_parameters():
+                fisher[name] += p.grad.detach() ** 2 / n
+        policy.zero_grad(set_to_none=True)
+        for name, f in fisher.items():
+            self.fisher[name] = self.fisher.get(name, torch.zeros_like(f)) + f
+        self.anchor = {name: p.detach().clone() for name, p in policy.trunk.named_parameters()}
+        return ctx.trajectories, [], {"fisher_mean": float(sum(f.mean() for f in self.fisher.values()) / len(self.fisher))}
+
+    def state(self) -> dict[str, Any]:
+        return {"fisher": self.fisher, "anchor": self.anchor}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.fisher, self.anchor = dict(state["fisher"]), dict(state["anchor"])

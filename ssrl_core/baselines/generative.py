@@ -1,0 +1,140 @@
+"""Generative replay (DGR, t-DGR, CRIL share this): replay generated states of earlier tasks.
+
+When task i starts, every earlier task j's generator draws a pool of states (in head
+j's normalised space), labelled with the actions of π as it was before task i (head j).
+Phase 1 then minimises ``(1 - r)·L_new + r·mean_j (π_j(ŝ) - π_prev_j(ŝ))²``, r being
+the method's generated-replay ratio. A subclass provides the generator of one task.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from ssrl_core.baselines.base import ContinualMethod, TaskContext, sample
+from ssrl_core.networks import mlp
+from ssrl_core.policy import MultiHeadPolicy
+
+
+class StateVAE(nn.Module):
+    """A VAE of normalised states (DGR's generator; CRIL's start-state generator)."""
+
+    def __init__(self, dim: int, hidden: int, latent: int = 8):
+        super().__init__()
+        self.latent = latent
+        self.encoder = mlp(dim, 2 * latent, (hidden, hidden))
+        self.decoder = mlp(latent, dim, (hidden, hidden))
+
+    def loss(self, x: torch.Tensor) -> torch.Tensor:
+        mean, log_std = self.encoder(x).chunk(2, -1)
+        log_std = log_std.clamp(-6, 4)
+        z = mean + torch.randn_like(mean) * log_std.exp()
+        kl = 0.5 * (mean**2 + torch.exp(2 * log_std) - 2 * log_std - 1).sum(-1)
+        return ((self.decoder(z) - x) ** 2).sum(-1).mean() + kl.mean()
+
+    @torch.no_grad()
+    def sample(self, n: int, gen: torch.Generator) -> torch.Tensor:
+        return self.decoder(torch.randn(n, self.latent, generator=gen))
+
+
+def fit(model: nn.Module, data: torch.Tensor, updates: int, gen: torch.Generator, progress=None, lr: float = 1e-3) -> float:
+    """Minimise ``model.loss`` on batches of ``data``; returns the last loss."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    loss = torch.zeros(())
+    for _ in range(updates):
+        loss = model.loss(sample(data, 256, gen))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if progress is not None:
+            progress(1)
+    return loss.item()
+
+
+class GenerativeReplay(ContinualMethod):
+    """Base of DGR, t-DGR and CRIL."""
+
+    ratio_field = "dgr_ratio"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.generators: dict[int, nn.Module] = {}
+        self.pools: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    @property
+    def ratio(self) -> float:
+        return float(getattr(self.cfg.baselines, self.ratio_field))
+
+    def make_generator(self, ctx: TaskContext) -> nn.Module:
+        raise NotImplementedError
+
+    def generate(self, task: int, n: int, previous: MultiHeadPolicy, gen: torch.Generator) -> torch.Tensor:
+        """``n`` normalised states of earlier task ``task``."""
+        raise NotImplementedError
+
+    def train_models(self, ctx: TaskContext) -> dict[str, float]:
+        model = self.make_generator(ctx)
+        loss = fit(model, self.training_data(ctx), self.cfg.baselines.generator_updates, ctx.generator, ctx.progress)
+        self.generators[ctx.task] = model
+        return {"generator_loss": loss}
+
+    def training_data(self, ctx: TaskContext) -> torch.Tensor:
+        return ctx.obs
+
+    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        self.pools = {}
+        if ctx.previous is None:
+            return
+        for j in sorted(self.generators):
+            if j < ctx.task:
+                states = self.generate(j, self.cfg.baselines.generated_pool, ctx.previous, ctx.generator)
+                with torch.no_grad():
+                    self.pools[j] = (states, ctx.previous(states, j))
+
+    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
+        if not self.pools:
+            return new_loss
+        replay = 0.0
+        for j, (states, targets) in self.pools.items():
+            i = torch.randint(len(states), (ctx.batch_size,), generator=ctx.generator)
+            replay = replay + self.replay_term(policy, ctx, j, states[i], targets[i])
+        return (1 - self.ratio) * new_loss + self.ratio * replay / len(self.pools)
+
+    def replay_term(self, policy: MultiHeadPolicy, ctx: TaskContext, task: int, states: torch.Tensor,
+                    targets: torch.Tensor) -> torch.Tensor:
+        return ((policy(states, task) - targets) ** 2).mean()
+
+    def state(self) -> dict[str, Any]:
+        return {"generators": {str(k): g.state_dict() for k, g in self.generators.items()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.generators = {}
+        for k, sd in state["generators"].items():
+            model = self.empty_generator()
+            model.load_state_dict(sd)
+            self.generators[int(k)] = model
+
+    def empty_generator(self) -> nn.Module:
+        raise NotImplementedError
+
+
+class DGR(GenerativeReplay):
+    """Deep generative replay (Shin et al., 2017): a VAE of each task's states."""
+
+    name = "dgr"
+
+    def __init__(self, cfg: Any, obs_dim: int = 0):
+        super().__init__(cfg)
+        self.obs_dim = obs_dim
+
+    def make_generator(self, ctx: TaskContext) -> nn.Module:
+        self.obs_dim = ctx.obs.shape[1]
+        return self.empty_generator()
+
+    def empty_generator(self) -> nn.Module:
+        return StateVAE(self.obs_dim, self.cfg.baselines.generator_hidden)
+
+    def generate(self, task: int, n: int, previous: MultiHeadPolicy, gen: torch.Generator) -> torch.Tensor:
+        return self.generators[task].sample(n, gen)
