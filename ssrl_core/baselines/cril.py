@@ -83,7 +83,7 @@ class CRIL(GenerativeReplay):
     def generate(self, task: int, n: int, previous: MultiHeadPolicy, gen: torch.Generator) -> torch.Tensor:
         h = self.cfg.baselines.cril_rollout
         model = self.generators[task]
-        s = model.start.sample(max(1, n // h), gen)
+        s = model.start.sample(-(-n // h), gen)
         visited = []
         for _ in range(h):
             visited.append(s)

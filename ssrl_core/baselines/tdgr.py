@@ -88,5 +88,5 @@ class TDGR(GenerativeReplay):
 
     def generate(self, task: int, n: int, previous: MultiHeadPolicy, gen: torch.Generator) -> torch.Tensor:
         h = self.cfg.baselines.tdgr_horizon
-        segments = self.generators[task].sample(torch.rand(max(1, n // h), generator=gen), gen)
+        segments = self.generators[task].sample(torch.rand(-(-n // h), generator=gen), gen)
         return segments.reshape(-1, segments.shape[-1])[:n]

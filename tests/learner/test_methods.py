@@ -1,0 +1,98 @@
+"""Every continual method through one shared tester, and the method-specific guarantees."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from ssrl_core.baselines import SEQUENTIAL, make_method
+from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.continual import METHODS, ContinualLearner, LearnConfig
+from ssrl_core.policy import MultiHeadPolicy
+from tests.learner.synthetic import write_task_folder
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    return write_task_folder(tmp_path_factory.mktemp("bags"), n_tasks=2, episodes=4, length=40)
+
+
+def _cfg(method: str, **kw) -> LearnConfig:
+    return LearnConfig.for_scale("smoke", **{"method": method, "steps": 80, "eval_interval": 80, **kw})
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_shared_fit_save_load_resume(method, bags, tmp_path):
+    """Fit a few steps, checkpoint, resume from the task-0 checkpoint, same results."""
+    cfg = _cfg(method)
+    full = ContinualLearner(bags, tmp_path / "full", cfg, progress=False).run()
+    assert full["matrix"][-1][0] is not None and full["matrix"][-1][1] is not None
+    assert np.isfinite(full["PER"])
+    ck = load_checkpoint(tmp_path / "full" / "checkpoints" / "latest.pt")
+    assert MultiHeadPolicy.from_checkpoint_state(ck["policy"]).tasks == [0, 1]
+    if method == "multitask":
+        return
+    # Stop right after task 0's last checkpoint, resume in a new learner: the same run.
+    count = []
+    stopping = ContinualLearner(bags, tmp_path / "resumed", cfg, progress=False, should_stop=lambda: len(count) >= 3,
+                                on_event=lambda k, i: count.append(k) if k == "checkpoint" else None)
+    assert stopping.run() == {"stopped": True}
+    resumed = ContinualLearner(bags, tmp_path / "resumed", cfg, progress=False).run()
+    assert resumed["matrix"] == full["matrix"] and resumed["curves"] == full["curves"]
+
+
+def test_registry_matches_methods():
+    assert set(SEQUENTIAL) | {"multitask"} == set(METHODS)
+
+
+def test_packnet_freezes_task_weights_and_masks_later_ones(bags, tmp_path):
+    cfg = _cfg("packnet")
+    learner = ContinualLearner(bags, tmp_path / "run", cfg, progress=False)
+    learner.run()
+    after0 = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / "run" / "checkpoints" / "task0-phase3.pt")["policy"])
+    final_ck = load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")
+    final = MultiHeadPolicy.from_checkpoint_state(final_ck["policy"])
+    owner = final_ck["method_state"]["owner"]
+    share0 = np.mean([float((o == 0).float().mean()) for o in owner.values()])
+    assert 0.4 < share0 < 0.6, "with 2 tasks, task 0 keeps half of the trunk weights"
+    for name, p in final.trunk.named_parameters():
+        before = dict(after0.trunk.named_parameters())[name]
+        if name in owner:
+            assert torch.equal(p[owner[name] == 0], before[owner[name] == 0]), "task 0's weights are frozen"
+        else:
+            assert torch.equal(p, before), "biases are frozen after the first task"
+    x = np.random.default_rng(0).normal(size=(16, 17))
+    np.testing.assert_array_equal(learner.method.act_fn(final, 0)(x), after0.numpy_head(0)(x))
+    assert not np.array_equal(learner.method.act_fn(final, 1)(x), learner.method.act_fn(final, 0)(x))
+
+
+def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):
+    moved = {}
+    for method in ("ewc", "finetune"):
+        cfg = _cfg(method, steps=200, eval_interval=200)
+        cfg = dataclasses.replace(cfg, baselines=dataclasses.replace(cfg.baselines, ewc_samples=128))
+        ContinualLearner(bags, tmp_path / method, cfg, progress=False).run()
+        a = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "task0-phase3.pt")["policy"])
+        b = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "latest.pt")["policy"])
+        moved[method] = sum(float(((p - q) ** 2).sum()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters()))
+    assert moved["ewc"] < 0.5 * moved["finetune"], moved
+
+
+@pytest.mark.parametrize("method", ["dgr", "t-dgr", "cril"])
+def test_generators_draw_states_like_the_data(method, bags, tmp_path):
+    cfg = dataclasses.replace(_cfg(method), baselines=dataclasses.replace(_cfg(method).baselines, generator_updates=300))
+    learner = ContinualLearner(bags, tmp_path / "run", cfg, progress=False)
+    learner.run()
+    policy = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")["policy"])
+    states = learner.method.generate(0, 256, policy, torch.Generator().manual_seed(0))
+    assert states.shape == (256, 17) and torch.isfinite(states).all()
+    # The synthetic task-0 states are N(0, 1) per dimension once normalised.
+    assert float(states.mean(0).abs().mean()) < 0.5 and 0.2 < float(states.std(0).mean()) < 2.0
+
+
+def test_make_method_rejects_unknown():
+    with pytest.raises(KeyError):
+        make_method(dataclasses.replace(LearnConfig(), method="nope"), 17, 6)
