@@ -57,6 +57,24 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_table(args: argparse.Namespace) -> int:
+    import time
+
+    from ssrl_core.tables import grid, run_grid, trial_summary, write_table
+
+    seeds = [int(x) for x in args.seeds.split(",")]
+    overrides = {"steps": args.steps} if args.steps else {}
+    trials = grid(args.table, args.bags, args.scale, seeds, **overrides)
+    start = time.time()
+    results = run_grid(trials, args.cache, args.address or None, args.num_cpus)
+    family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
+    path = write_table(args.table, trials, results, args.out, f"{args.table}-{family}-{quality}-{args.scale}")
+    print(path.read_text())
+    print(json.dumps(trial_summary(trials, results), indent=2))
+    print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")
+    return 0
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ssrl_core.checkpoint import load_checkpoint
     from ssrl_core.evaluate import episode_returns
@@ -120,6 +138,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
     _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "policy_hidden"))
     p.set_defaults(func=_cmd_learn)
+    p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
+    p.add_argument("--table", default="methods", choices=("methods", "ablations", "buffer", "lambda"),
+                   help="methods: Tables I/II; ablations: III; buffer: IV; lambda: V")
+    p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (its name is the quality)")
+    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset of every trial")
+    p.add_argument("--seeds", default="0", help="comma-separated seeds")
+    p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
+    p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--cache", default="runs/cache", help="run cache, keyed by resolved config")
+    p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go")
+    p.set_defaults(func=_cmd_table)
     p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")
     p.add_argument("--checkpoint", required=True, help="checkpoint file")
     p.add_argument("--episodes", type=int, default=5, help="episodes per head")

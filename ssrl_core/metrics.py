@@ -56,3 +56,29 @@ def plot_curves(curves: dict[str, list[tuple[int, float]]], boundaries: list[int
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_method_curves(curves: dict[str, list[dict[str, list[tuple[int, float]]]]], path: str | Path, title: str) -> Path:
+    """Fig. 2: one panel per task, one line per method (mean over seeds of the learning curves)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({name for runs in curves.values() for run in runs for name in run})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.2 * len(tasks), 3.2), squeeze=False, sharex=True)
+    for ax, task in zip(axes[0], tasks):
+        for method, runs in curves.items():
+            series = [dict(run.get(task, [])) for run in runs]
+            steps = sorted(set().union(*[s.keys() for s in series])) if series else []
+            if steps:
+                ax.plot(steps, [np.mean([s[x] for s in series if x in s]) for x in steps], marker=".", label=method)
+        ax.set_title(task, fontsize="small")
+        ax.set_xlabel("training step")
+    axes[0][0].set_ylabel("episode return")
+    axes[0][-1].legend(fontsize="x-small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)

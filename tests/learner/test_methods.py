@@ -77,7 +77,7 @@ def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):
         ContinualLearner(bags, tmp_path / method, cfg, progress=False).run()
         a = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "task0-phase3.pt")["policy"])
         b = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "latest.pt")["policy"])
-        moved[method] = sum(float(((p - q) ** 2).sum()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters()))
+        moved[method] = sum(float(((p - q) ** 2).sum().detach()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters()))
     assert moved["ewc"] < 0.5 * moved["finetune"], moved
 
 
