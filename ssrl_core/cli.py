@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")
     p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset")
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
-    _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "policy_hidden"))
+    _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "baselines", "policy_hidden"))
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
     p.add_argument("--table", default="methods", choices=("methods", "ablations", "buffer", "lambda"),

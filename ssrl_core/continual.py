@@ -367,14 +367,10 @@ class ContinualLearner:
     def _curve_point(self, state: RunState, global_step: int, upto: int) -> None:
         assert state.policy is not None
         for j in range(upto + 1):
-            ret = float(np.mean(episode_returns(self._act(state, j), self.sequence[j], 1,
+            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], 1,
                                                 10_000 + self.cfg.seed, self.cfg.max_episode_steps)))
             state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
-
-    def _act(self, state: RunState, task: int):
-        assert state.policy is not None
-        return self.method.act_fn(state.policy, task) if self.method is not None else state.policy.numpy_head(task)
 
     def _phase3(self, state: RunState, task: int) -> None:
         """Algorithm 1, Phase 3: the method's memory of the task (SS-RL: stitch, select B_i), then evaluation."""
@@ -390,7 +386,7 @@ class ContinualLearner:
         assert state.policy is not None
         row: list[float | None] = [None] * len(self.sequence)
         for j in range(task + 1):
-            row[j] = float(np.mean(episode_returns(self._act(state, j), self.sequence[j], self.cfg.eval_episodes,
+            row[j] = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
                                                    self.cfg.seed * 1000, self.cfg.max_episode_steps)))
         while len(state.matrix) <= task:
             state.matrix.append([None] * len(self.sequence))

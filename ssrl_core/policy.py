@@ -26,6 +26,8 @@ class MultiHeadPolicy(nn.Module):
         self.trunk = nn.Sequential(*mlp(obs_dim, hidden[-1], hidden[:-1]), nn.ReLU())
         self.heads = nn.ModuleDict()
         self.normalizers: dict[int, Normalizer] = {}
+        self.trunk_owner: dict[str, torch.Tensor] = {}
+        """Optional task ownership of trunk weights (PackNet): head j uses only weights owned by tasks ≤ j."""
 
     @property
     def tasks(self) -> list[int]:
@@ -52,8 +54,15 @@ class MultiHeadPolicy(nn.Module):
     def numpy_head(self, task: int) -> Callable[[np.ndarray], np.ndarray]:
         """NumPy π_task over raw observations ([obs_dim] or [B, obs_dim]); no autograd."""
         norm = self.normalizers[task]
+        names = [f"{i}.weight" for i, m in enumerate(self.trunk) if isinstance(m, nn.Linear)]
         layers = [m for m in self.trunk if isinstance(m, nn.Linear)] + [self.head(task)]
-        weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in layers]
+        weights = []
+        for k, m in enumerate(layers):
+            w = m.weight.detach().clone()
+            owner = self.trunk_owner.get(names[k]) if k < len(names) else None
+            if owner is not None:
+                w[owner > task] = 0.0
+            weights.append((w.numpy().T.copy(), m.bias.detach().numpy().copy()))
 
         def act(obs: np.ndarray) -> np.ndarray:
             x = norm(obs)
@@ -71,6 +80,7 @@ class MultiHeadPolicy(nn.Module):
             "weights": self.state_dict(),
             "normalizers": {str(k): v.state() for k, v in self.normalizers.items()},
             "head_order": self.tasks,
+            "trunk_owner": dict(self.trunk_owner),
         }
 
     @staticmethod
@@ -80,4 +90,5 @@ class MultiHeadPolicy(nn.Module):
         for task in state["head_order"]:
             policy.add_head(int(task), Normalizer.from_state(state["normalizers"][str(task)]))
         policy.load_state_dict(state["weights"])
+        policy.trunk_owner = dict(state.get("trunk_owner", {}))
         return policy

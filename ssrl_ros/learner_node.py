@@ -32,7 +32,7 @@ from ssrl_ros.runtime import run_node
 
 PARAMETERS = {
     "bags": ("bags/cheetah-vel/mr", "folder with task-<i>.mcap of one family and quality"),
-    "method": ("ss-rl", "ss-rl, finetune, multitask, vanilla-er, ss-rl-no-pca or ss-rl-no-mbts"),
+    "method": ("ss-rl", "ss-rl, finetune, multitask, ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca or ss-rl-no-mbts"),
     "scale": ("bench", "budget preset: smoke, bench or paper"),
     "seed": (0, "seed of the run"),
     "steps": (0, "phase-1 updates per task (0: the scale's default)"),

@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
 import torch
 
 from ssrl_core.policy import MultiHeadPolicy
@@ -99,10 +98,6 @@ class ContinualMethod:
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         """Phase 3: (trajectory pool, indices kept in B_task, statistics)."""
         return ctx.trajectories, [], {}
-
-    def act_fn(self, policy: MultiHeadPolicy, task: int) -> Callable[[np.ndarray], np.ndarray]:
-        """The function that acts for head ``task`` in evaluation."""
-        return policy.numpy_head(task)
 
     def state(self) -> dict[str, Any]:
         """What a checkpoint must keep of the method (tensors and plain values)."""

@@ -4,16 +4,15 @@ After phase 1 of task i, the free trunk weights (owned by no earlier task) are p
 by magnitude so that every remaining task gets an equal share: a fraction
 ``tasks_left / (tasks_left + 1)`` of them is set to zero and released; the kept ones are
 retrained briefly against the teacher and then frozen as task i's. Biases are frozen
-after the first task; heads are untouched (each task owns its own). Head j is evaluated
-with the trunk weights of tasks ≤ j only.
+after the first task; heads are untouched (each task owns its own). The ownership is
+kept in the policy (``MultiHeadPolicy.trunk_owner``, saved in checkpoints), so head j
+uses the trunk weights of tasks ≤ j only, in evaluation and in policy_node alike.
 """
 
 from __future__ import annotations
 
-import copy
-from typing import Any, Callable
+from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -31,6 +30,7 @@ class PackNet(ContinualMethod):
     def __init__(self, cfg: Any):
         super().__init__(cfg)
         self.owner: dict[str, torch.Tensor] = {}
+        """The policy's ``trunk_owner`` (task index per trunk weight, -1 = free)."""
         self.current = 0
         self.retraining = False
 
@@ -39,8 +39,9 @@ class PackNet(ContinualMethod):
 
     def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
         self.current = ctx.task
-        if not self.owner:
-            self.owner = {n: torch.full_like(p, FREE, dtype=torch.int64) for n, p in self._weights(policy).items()}
+        if not policy.trunk_owner:
+            policy.trunk_owner = {n: torch.full_like(p, FREE, dtype=torch.int64) for n, p in self._weights(policy).items()}
+        self.owner = policy.trunk_owner
 
     def before_step(self, policy: MultiHeadPolicy) -> None:
         for name, p in policy.trunk.named_parameters():
@@ -76,21 +77,5 @@ class PackNet(ContinualMethod):
             for name, p in self._weights(policy).items():
                 p[self.owner[name] == FREE] = 0.0
 
-    def masked(self, policy: MultiHeadPolicy, task: int) -> MultiHeadPolicy:
-        """A copy of π whose trunk keeps only the weights of tasks ≤ ``task``."""
-        out = copy.deepcopy(policy)
-        with torch.no_grad():
-            for name, p in self._weights(out).items():
-                own = self.owner.get(name)
-                if own is not None:
-                    p[own > task] = 0.0
-        return out
-
-    def act_fn(self, policy: MultiHeadPolicy, task: int) -> Callable[[np.ndarray], np.ndarray]:
-        return self.masked(policy, task).numpy_head(task) if self.owner else policy.numpy_head(task)
-
-    def state(self) -> dict[str, Any]:
-        return {"owner": self.owner}
-
     def load_state(self, state: dict[str, Any]) -> None:
-        self.owner = dict(state["owner"])
+        self.owner = {}  # taken from the restored policy when the next task begins

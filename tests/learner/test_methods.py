@@ -55,7 +55,7 @@ def test_packnet_freezes_task_weights_and_masks_later_ones(bags, tmp_path):
     after0 = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / "run" / "checkpoints" / "task0-phase3.pt")["policy"])
     final_ck = load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")
     final = MultiHeadPolicy.from_checkpoint_state(final_ck["policy"])
-    owner = final_ck["method_state"]["owner"]
+    owner = final.trunk_owner
     share0 = np.mean([float((o == 0).float().mean()) for o in owner.values()])
     assert 0.4 < share0 < 0.6, "with 2 tasks, task 0 keeps half of the trunk weights"
     for name, p in final.trunk.named_parameters():
@@ -65,8 +65,8 @@ def test_packnet_freezes_task_weights_and_masks_later_ones(bags, tmp_path):
         else:
             assert torch.equal(p, before), "biases are frozen after the first task"
     x = np.random.default_rng(0).normal(size=(16, 17))
-    np.testing.assert_array_equal(learner.method.act_fn(final, 0)(x), after0.numpy_head(0)(x))
-    assert not np.array_equal(learner.method.act_fn(final, 1)(x), learner.method.act_fn(final, 0)(x))
+    np.testing.assert_array_equal(final.numpy_head(0)(x), after0.numpy_head(0)(x))
+    assert not np.array_equal(final.numpy_head(1)(x), final.numpy_head(0)(x))
 
 
 def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):
