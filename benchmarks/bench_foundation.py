@@ -64,7 +64,8 @@ def ros_lockstep(family: str, steps: int, record_to: Path | None) -> tuple[float
     got = [0]
     node.create_subscription(Float64MultiArray, "transition", lambda _m: got.__setitem__(0, got[0] + 1), STREAM)
     pub = node.create_publisher(Float64MultiArray, "action", STREAM)
-    from tests.rosutil import RecorderWatch, spin_until
+    from ssrl_ros.runtime import spin_until
+    from tests.rosutil import RecorderWatch
 
     watch = RecorderWatch(node)
     spin_until(node, lambda: pub.get_subscription_count() >= 1, 30.0, "sim_node")

@@ -75,7 +75,7 @@ def ensemble_rates(data, steps: int) -> tuple[float, float]:
     o = torch.as_tensor(data.obs, dtype=torch.float32)
     o2 = torch.as_tensor(data.next_obs, dtype=torch.float32)
     model = GaussianEnsemble(o.shape[1], cfg, data.obs, data.next_obs)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
     t = time.perf_counter()
     for _ in range(steps):
         idx = torch.randint(len(o), (cfg.members, cfg.batch_size))
@@ -87,7 +87,7 @@ def ensemble_rates(data, steps: int) -> tuple[float, float]:
         opt.step()
     batched = steps / (time.perf_counter() - t)
     nets = [mlp(o.shape[1], 2 * o.shape[1], cfg.hidden) for _ in range(cfg.members)]
-    opts = [torch.optim.Adam(n.parameters(), lr=cfg.lr) for n in nets]
+    opts = [torch.optim.Adam(n.parameters(), lr=cfg.lr, fused=True) for n in nets]
     t = time.perf_counter()
     for _ in range(steps):
         for net, op in zip(nets, opts):

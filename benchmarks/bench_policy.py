@@ -42,7 +42,7 @@ def latency(checkpoint: str, n: int) -> tuple[tuple[float, float], tuple[float, 
 
     from ssrl_ros.messages import record_msg
     from ssrl_ros.qos import LATCHED, STREAM
-    from tests.rosutil import spin_until
+    from ssrl_ros.runtime import spin_until
 
     policy = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(checkpoint)["policy"])
     head = policy.tasks[0]

@@ -322,7 +322,7 @@ class ContinualLearner:
         if str(task) not in policy.heads:
             policy.add_head(task, norm)
         teacher = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
-        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
+        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
         o, a, r, o2, d = self._tensors(task, norm)
         lam = cfg.lambda_r if method.rehearsal else 0.0
         replay = {j: (torch.from_numpy(policy.normalizers[j](bo)), torch.as_tensor(ba, dtype=torch.float32))
@@ -404,7 +404,7 @@ class ContinualLearner:
             policy.add_head(j, norms[j])
         teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
         data = [self._tensors(j, norms[j]) for j in range(n)]
-        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
+        opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, 0, 1))
         total = cfg.steps * n
         bar = self._bar(total, "multitask")

@@ -105,7 +105,7 @@ def train_ensemble(obs: np.ndarray, next_obs: np.ndarray, cfg: DynamicsConfig, s
     o = torch.as_tensor(obs, dtype=torch.float32)
     no = torch.as_tensor(next_obs, dtype=torch.float32)
     model = GaussianEnsemble(obs.shape[1], cfg, obs[train.numpy()], next_obs[train.numpy()])
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
     best = torch.full((cfg.members,), float("inf"))
     best_state = copy.deepcopy(model.state_dict())
     stale, updates = 0, 0

@@ -60,8 +60,8 @@ class TD3BC(nn.Module):
         self.critic = EnsembleMLP(2, obs_dim + act_dim, 1, cfg.hidden)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.steps = 0
         self._last = (0.0, 0.0, 0.0)
 
@@ -82,12 +82,14 @@ class TD3BC(nn.Module):
         self.steps += 1
         if self.steps % cfg.policy_freq == 0:
             pi = self.actor(obs)
+            self.critic.requires_grad_(False)  # the actor step needs no critic weight gradients
             q_pi = self.critic(torch.cat([obs, pi], -1))[0].squeeze(-1)
             lam = cfg.alpha / q_pi.abs().mean().detach().clamp_min(1e-6)
             bc = ((pi - act) ** 2).mean()
             actor_loss = -lam * q_pi.mean() + bc
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
+            self.critic.requires_grad_(True)
             self.actor_opt.step()
             soft_update(self.actor_target, self.actor, cfg.tau)
             soft_update(self.critic_target, self.critic, cfg.tau)
