@@ -35,7 +35,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import fields_from_msg, record_msg
-from ssrl_ros.qos import LATCHED, STREAM
+from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
 from ssrl_ros.runtime import run_node
 
 PARAMETERS = {
@@ -85,7 +85,7 @@ class PolicyNode(Node):
         self._lock = threading.Lock()
         self._last_announced = ""
         self.pub_action = self.create_publisher(Float64MultiArray, "action", STREAM)
-        self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED)
+        self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED_QUEUE)
         self.create_service(Trigger, "~/reload", self._on_reload)
         if p["serve_switch_task"]:
             self.pub_active = self.create_publisher(State, "active_task", LATCHED)

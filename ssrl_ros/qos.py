@@ -13,3 +13,8 @@ STREAM = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=Reli
 SENSOR = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 """Monitoring streams (joint states, rewards, episode events)."""
+
+LATCHED_QUEUE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Subscriber side of a latched stream that must not drop messages (observations in lockstep):
+the last message on joining, and a queue so that no observation is overwritten by another."""
