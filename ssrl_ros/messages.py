@@ -24,18 +24,6 @@ def vector_msg(label: str, values: np.ndarray) -> Float64MultiArray:
     return to_multiarray([(label, values.size)], values)
 
 
-def vector_from_msg(msg: Float64MultiArray, size: int, what: str) -> np.ndarray:
-    """The data of a one-field array message as float64.
-
-    Raises:
-        ValueError: wrong length or a NaN/inf value, naming ``what``.
-    """
-    values = np.asarray(msg.data, dtype=np.float64)
-    if values.shape != (size,):
-        raise ValueError(f"{what} has {values.size} values, expected {size}")
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"{what} holds NaN or inf: {values.tolist()}")
-    return values
 
 
 def record_msg(fields: Sequence[tuple[str, np.ndarray]]) -> Float64MultiArray:

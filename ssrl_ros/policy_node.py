@@ -25,7 +25,6 @@ from typing import Callable
 
 import numpy as np
 from lifecycle_msgs.msg import State
-from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
@@ -36,7 +35,7 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import fields_from_msg, record_msg
 from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
-from ssrl_ros.runtime import run_node
+from ssrl_ros.runtime import run_node, task_interfaces
 
 PARAMETERS = {
     "checkpoint": ("", "learner checkpoint to serve (e.g. runs/<run>/checkpoints/latest.pt); empty: wait for the learner"),
@@ -87,12 +86,7 @@ class PolicyNode(Node):
         self.pub_action = self.create_publisher(Float64MultiArray, "action", STREAM)
         self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED_QUEUE)
         self.create_service(Trigger, "~/reload", self._on_reload)
-        if p["serve_switch_task"]:
-            self.pub_active = self.create_publisher(State, "active_task", LATCHED)
-            self.create_service(ChangeState, "switch_task", self._on_switch)
-        else:
-            self.pub_active = None
-            self.create_subscription(State, "active_task", self._on_active_task, LATCHED)
+        self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
         if p["follow_learner"]:
             self.create_subscription(String, "learner/checkpoint", self._on_checkpoint_notice, LATCHED)
         if p["checkpoint"]:
@@ -152,16 +146,14 @@ class PolicyNode(Node):
             raise ValueError(f"the checkpoint has no head for task {task}; heads: {self.current.policy.tasks}")
         return task
 
-    def _on_switch(self, request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
+    def _on_switch(self, key: int | str) -> tuple[bool, str]:
         try:
-            self.task = self._resolve(request.transition.label or int(request.transition.id))
-            self._announce()
-            self.get_logger().info(f"switched to head {self.task}")
-            response.success = True
+            self.task = self._resolve(key)
         except ValueError as exc:
-            self.get_logger().warn(f"/switch_task refused: {exc}")
-            response.success = False
-        return response
+            return False, str(exc)
+        self._announce()
+        self.get_logger().info(f"switched to head {self.task}")
+        return True, ""
 
     def _on_active_task(self, msg: State) -> None:
         try:

@@ -52,3 +52,32 @@ def call_service(node: Node, client: Any, request: Any, timeout: float = 10.0) -
     if not future.done():
         raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
     return future.result()
+
+
+def task_interfaces(node: Node, serve: bool, on_switch: Callable[[Any], tuple[bool, str]],
+                    on_follow: Callable[[Any], None]) -> Any:
+    """The /switch_task + /active_task pair, served or followed; returns the active_task publisher (or None).
+
+    Serving: ``switch_task`` (lifecycle_msgs/srv/ChangeState) calls ``on_switch(key)``, where
+    the key is ``transition.label`` when set, else ``transition.id``, and answers its
+    (success, reason); a refusal is logged. Following: ``on_follow(msg)`` gets each
+    lifecycle_msgs/State on ``active_task``.
+    """
+    from lifecycle_msgs.msg import State
+    from lifecycle_msgs.srv import ChangeState
+
+    from ssrl_ros.qos import LATCHED
+
+    if not serve:
+        node.create_subscription(State, "active_task", on_follow, LATCHED)
+        return None
+
+    def serve_switch(request: Any, response: Any) -> Any:
+        ok, reason = on_switch(request.transition.label or int(request.transition.id))
+        if not ok:
+            node.get_logger().warn(f"/switch_task refused: {reason}")
+        response.success = ok
+        return response
+
+    node.create_service(ChangeState, "switch_task", serve_switch)
+    return node.create_publisher(State, "active_task", LATCHED)

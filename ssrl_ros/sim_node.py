@@ -23,7 +23,6 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
-from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,7 +33,7 @@ from ssrl_core.sim import Simulator, StaleAction, StepResult
 from ssrl_core.tasks import TaskSequence, sample_sequence
 from ssrl_ros.messages import fields_from_msg, record_msg, transition_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
-from ssrl_ros.runtime import run_node
+from ssrl_ros.runtime import run_node, task_interfaces
 
 MODES = ("lockstep", "realtime")
 
@@ -80,12 +79,7 @@ class SimNode(Node):
         self.pub_sequence = self.create_publisher(String, "task_sequence", LATCHED)
         self.create_subscription(Float64MultiArray, "action", self._on_action, STREAM)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        if p["serve_switch_task"]:
-            self.pub_active = self.create_publisher(State, "active_task", LATCHED)
-            self.create_service(ChangeState, "switch_task", self._on_switch)
-        else:
-            self.pub_active = None
-            self.create_subscription(State, "active_task", self._on_active_task, LATCHED)
+        self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
         if self.mode == "realtime":
             self.create_timer(self.sim.env.dt, self._on_tick)
 
@@ -118,15 +112,12 @@ class SimNode(Node):
     def _on_tick(self) -> None:
         self._publish_step(self.sim.step(self._held))
 
-    def _on_switch(self, request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
-        key: int | str = request.transition.label or int(request.transition.id)
+    def _on_switch(self, key: int | str) -> tuple[bool, str]:
         try:
             self._switch(key)
-            response.success = True
         except ValueError as exc:
-            self.get_logger().warn(f"/switch_task refused: {exc}")
-            response.success = False
-        return response
+            return False, str(exc)
+        return True, ""
 
     def _on_active_task(self, msg: State) -> None:
         if msg.id == self.sim.task.index and msg.label == self.sim.task.name:
