@@ -19,11 +19,8 @@ def to_multiarray(layout: Sequence[tuple[str, int]], data: np.ndarray) -> Float6
 
 
 def vector_msg(label: str, values: np.ndarray) -> Float64MultiArray:
-    """A one-field array message, e.g. ``obs`` or ``action``."""
-    values = np.asarray(values, dtype=np.float64).ravel()
-    return to_multiarray([(label, values.size)], values)
-
-
+    """A one-field array message, e.g. ``action``."""
+    return record_msg([(label, values)])
 
 
 def record_msg(fields: Sequence[tuple[str, np.ndarray]]) -> Float64MultiArray:
