@@ -19,6 +19,7 @@ PIP=(.venv/bin/python -m pip install -q --disable-pip-version-check)
 REQS=(-r requirements.txt)
 [ "$SYSTEM_ROS" = 1 ] || REQS+=(-r requirements-ros.txt)
 [ "${1:-}" = "--test" ] && REQS+=(-r requirements-test.txt)
-"${PIP[@]}" "${REQS[@]}"
-"${PIP[@]}" --no-deps -e .
+quiet() { "$@" 2>&1 | { grep -v "^WARNING: Location" || true; }; }  # this machine's pip config is noisy
+quiet "${PIP[@]}" "${REQS[@]}"
+quiet "${PIP[@]}" --no-deps -e .
 echo "ssrl is installed in .venv (system ROS: $SYSTEM_ROS)"

@@ -64,13 +64,17 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = {"steps": args.steps} if args.steps else {}
-    trials = grid(args.table, args.bags, args.scale, seeds, **overrides)
+    tables = args.table.split(",")
+    grids = {t: grid(t, args.bags, args.scale, seeds, **overrides) for t in tables}
+    everything = list({trial.key: trial for trials in grids.values() for trial in trials}.values())
     start = time.time()
-    results = run_grid(trials, args.cache, args.address or None, args.num_cpus)
+    results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
-    path = write_table(args.table, trials, results, args.out, f"{args.table}-{family}-{quality}-{args.scale}")
-    print(path.read_text())
-    print(json.dumps(trial_summary(trials, results), indent=2))
+    for table, trials in grids.items():
+        found = [results[t.key] for t in trials]
+        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}")
+        print(path.read_text())
+        print(json.dumps(trial_summary(trials, found), indent=2))
     print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")
     return 0
 
@@ -139,8 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "baselines", "policy_hidden"))
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
-    p.add_argument("--table", default="methods", choices=("methods", "ablations", "buffer", "lambda"),
-                   help="methods: Tables I/II; ablations: III; buffer: IV; lambda: V")
+    p.add_argument("--table", default="methods",
+                   help="comma-separated: methods (Tables I/II), ablations (III), buffer (IV), lambda (V)")
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (its name is the quality)")
     p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset of every trial")
     p.add_argument("--seeds", default="0", help="comma-separated seeds")
