@@ -414,12 +414,11 @@ class ContinualLearner:
             if self.should_stop():
                 self.stopped = True
                 return
+            k = (step - 1) % n  # round robin: every teacher gets `steps` updates
+            o, a, r, o2, d = data[k]
+            i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+            teachers[k].update(o[i], a[i], r[i], o2[i], d[i])
             loss = torch.zeros(())
-            for j, (o, a, r, o2, d) in enumerate(data):
-                if step % n != j % n and step > n:  # each teacher gets `steps` updates
-                    continue
-                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
-                teachers[j].update(o[i], a[i], r[i], o2[i], d[i])
             for j, (o, *_rest) in enumerate(data):
                 i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
                 loss = loss + ((policy(o[i], j) - teachers[j].act(o[i])) ** 2).mean() / n
