@@ -72,7 +72,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
-        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}")
+        suffix = f"-steps{args.steps}" if args.steps else ""
+        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}")
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
     print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")
