@@ -21,14 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ssrl_core.continual import ContinualLearner, LearnConfig
 from ssrl_ros.qos import LATCHED, SENSOR
-from ssrl_ros.runtime import run_node
+from ssrl_ros.runtime import declare_parameters, run_node
 
 PARAMETERS = {
     "bags": ("bags/cheetah-vel/mr", "folder with task-<i>.mcap of one family and quality"),
@@ -57,9 +56,7 @@ class LearnerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("learner_node")
-        for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         cfg = learn_config(p)
         run_dir = p["run_dir"] or f"runs/{cfg.method}-{p['scale']}-seed{cfg.seed}"
         self._stop = threading.Event()

@@ -25,7 +25,6 @@ from typing import Callable
 
 import numpy as np
 from lifecycle_msgs.msg import State
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -35,7 +34,7 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import fields_from_msg, record_msg
 from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
-from ssrl_ros.runtime import run_node, task_interfaces
+from ssrl_ros.runtime import declare_parameters, run_node, task_interfaces
 
 PARAMETERS = {
     "checkpoint": ("", "learner checkpoint to serve (e.g. runs/<run>/checkpoints/latest.pt); empty: wait for the learner"),
@@ -73,9 +72,7 @@ class PolicyNode(Node):
 
     def __init__(self) -> None:
         super().__init__("policy_node")
-        for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         self.current: LoadedPolicy | None = None
         self.pending: LoadedPolicy | None = None
         self.task = -1

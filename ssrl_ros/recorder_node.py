@@ -14,7 +14,6 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -22,7 +21,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from ssrl_core.bag import BagWriter
 from ssrl_ros.qos import LATCHED, STREAM
-from ssrl_ros.runtime import run_node
+from ssrl_ros.runtime import declare_parameters, run_node
 
 TOPIC_TYPES = {
     "transition": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
@@ -36,22 +35,26 @@ TOPIC_TYPES = {
 }
 _LATCHED_TOPICS = ("active_task", "task_sequence", "observation")
 
+PARAMETERS = {
+    "output": ("recording.mcap", "MCAP file to write"),
+    "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence"],
+               f"topics to record, of: {', '.join(TOPIC_TYPES)}"),
+    "quality": ("", "dataset quality tag stored in the metadata (e.g. mr, m)"),
+}
+
 
 class RecorderNode(Node):
     """Subscribes (raw) to the listed topics and writes every message to one MCAP file."""
 
     def __init__(self) -> None:
         super().__init__("recorder_node")
-        self.declare_parameter("output", "recording.mcap", ParameterDescriptor(description="MCAP file to write"))
-        self.declare_parameter("topics", ["transition", "action", "joint_states", "episode", "active_task", "task_sequence"],
-                               ParameterDescriptor(description=f"topics to record, of: {', '.join(TOPIC_TYPES)}"))
-        self.declare_parameter("quality", "", ParameterDescriptor(description="dataset quality tag stored in the metadata (e.g. mr, m)"))
-        topics = list(self.get_parameter("topics").value)
+        p = declare_parameters(self, PARAMETERS)
+        topics = list(p["topics"])
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ValueError(f"cannot record topic(s) {unknown}; known: {', '.join(TOPIC_TYPES)}")
-        self.output = self.get_parameter("output").value
-        self.quality = self.get_parameter("quality").value
+        self.output = p["output"]
+        self.quality = p["quality"]
         self.writer = BagWriter(self.output, {"recorder": "recorder_node"})
         self.sequence_json = ""
         self.counts = {self.resolve_topic_name(t): 0 for t in topics}

@@ -81,3 +81,12 @@ def task_interfaces(node: Node, serve: bool, on_switch: Callable[[Any], tuple[bo
 
     node.create_service(ChangeState, "switch_task", serve_switch)
     return node.create_publisher(State, "active_task", LATCHED)
+
+
+def declare_parameters(node: Node, table: dict[str, tuple[Any, str]]) -> dict[str, Any]:
+    """Declare every ``name: (default, description)`` of ``table`` on ``node``; return their values."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    for name, (default, text) in table.items():
+        node.declare_parameter(name, default, ParameterDescriptor(description=text))
+    return {name: node.get_parameter(name).value for name in table}

@@ -23,7 +23,6 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -33,7 +32,7 @@ from ssrl_core.sim import Simulator, StaleAction, StepResult
 from ssrl_core.tasks import TaskSequence, sample_sequence
 from ssrl_ros.messages import fields_from_msg, record_msg, transition_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
-from ssrl_ros.runtime import run_node, task_interfaces
+from ssrl_ros.runtime import declare_parameters, run_node, task_interfaces
 
 MODES = ("lockstep", "realtime")
 
@@ -56,9 +55,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_node")
-        for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         if p["mode"] not in MODES:
             raise ValueError(f"parameter mode must be one of {MODES}, got {p['mode']!r}")
         sequence = (TaskSequence.load(p["sequence_file"]) if p["sequence_file"]
