@@ -237,11 +237,14 @@ def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterato
         BagError: the file is missing, truncated, corrupt or inconsistent; the error
             names the file, the problem and holds the transitions recovered before it.
     """
-    path = Path(path)
+    return _transitions(Path(path), topic, _Scan(Path(path)))
+
+
+def _transitions(path: Path, topic: str, scan: _Scan) -> Iterator[Transition]:
+    """The checks of :func:`iter_transitions`; ``scan`` collects the metadata on the way."""
     recovered: list[Transition] = []
     if not path.is_file():
         raise BagError(path, "no such file", recovered)
-    scan = _Scan(path)
     last: dict[int, int] = {}
     seen_episodes: set[int] = set()
     dims: tuple[int, int] | None = None
@@ -278,7 +281,7 @@ def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterato
 
 
 def read_info(path: str | Path) -> BagInfo:
-    """Metadata records of a file (from its summary section when whole, else by scanning)."""
+    """Metadata records of a file, read by one linear scan."""
     path = Path(path)
     scan = _Scan(path)
     try:
@@ -292,10 +295,12 @@ def read_info(path: str | Path) -> BagInfo:
 
 def read_transitions(path: str | Path) -> tuple[TransitionArrays, BagInfo]:
     """All transitions of a file as arrays, with its metadata (see :func:`iter_transitions`)."""
-    items = list(iter_transitions(path))
+    path = Path(path)
+    scan = _Scan(path)
+    items = list(_transitions(path, TRANSITION_TOPIC, scan))  # one pass yields transitions and metadata
     if not items:
         raise BagError(path, "the file holds no transitions", [])
-    return TransitionArrays.stack(items), read_info(path)
+    return TransitionArrays.stack(items), scan.info
 
 
 def is_complete(path: str | Path) -> bool:

@@ -120,13 +120,13 @@ class RecordingEnv(gym.Wrapper):
         return obs, info
 
     def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("RecordingEnv.step called before reset")
         action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
         obs, reward, terminated, truncated, info = self.env.step(action)
-        assert self._obs is not None, "step before reset"
         self.writer.write_transition(
             Transition(self._obs, action, float(reward), np.asarray(obs, dtype=np.float64).copy(), terminated, truncated,
-                       self.env.unwrapped.task.index if hasattr(self.env.unwrapped, "task") else 0,
-                       self.episode, self.env.unwrapped.elapsed_steps - 1),
+                       self.env.task.index, self.episode, self.env.elapsed_steps - 1),
             self._t * self._dt_ns,
         )
         self._t += 1
