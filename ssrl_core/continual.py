@@ -304,10 +304,10 @@ class ContinualLearner:
                 torch.as_tensor(d.rewards, dtype=torch.float32), torch.from_numpy(norm(d.next_obs)),
                 torch.as_tensor(d.terminated, dtype=torch.float32))
 
-    def _context(self, state: RunState, task: int, phase: int, **extra: Any) -> TaskContext:
+    def _context(self, state: RunState, task: int, phase: int, tensors: tuple | None = None, **extra: Any) -> TaskContext:
+        """What the method's hooks see of ``task`` (its head exists from phase 1 on)."""
         assert state.policy is not None
-        norm = state.policy.normalizers.get(task) or Normalizer.fit(self.data[task].obs)
-        o, a, *_ = self._tensors(task, norm)
+        o, a, *_ = tensors or self._tensors(task, state.policy.normalizers[task])
         return TaskContext(task=task, n_tasks=len(self.sequence), steps=self.cfg.steps, batch_size=self.cfg.batch_size,
                            obs=o, actions=a, trajectories=self.trajectories[task],
                            generator=torch.Generator().manual_seed(_phase_seed(self.cfg.seed, task, 10 + phase)),
@@ -351,7 +351,7 @@ class ContinualLearner:
             for _ in range(steps):
                 update(train_teacher=False)
 
-        ctx = self._context(state, task, 1, previous=previous, distill=distill)
+        ctx = self._context(state, task, 1, tensors=(o, a), previous=previous, distill=distill)
         method.begin_task(policy, ctx)
         for step in range(1, cfg.steps + 1):
             if self.should_stop():

@@ -76,7 +76,6 @@ class PolicyNode(Node):
         self.current: LoadedPolicy | None = None
         self.pending: LoadedPolicy | None = None
         self.task = -1
-        self.answered = 0
         self.skipped = 0
         self._lock = threading.Lock()
         self._last_announced = ""
@@ -128,7 +127,6 @@ class PolicyNode(Node):
         if "episode" in fields and "step" in fields:
             out += [("episode", fields["episode"]), ("step", fields["step"])]
         self.pub_action.publish(record_msg(out))
-        self.answered += 1
 
     # --- task switching ----------------------------------------------------------
     def _announce(self) -> None:

@@ -6,7 +6,7 @@ only what it needs; each hook returns values instead of mutating the loop's stat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import torch
@@ -65,7 +65,6 @@ class TaskContext:
     distill: Callable[[int], None] | None = None
     """Phase 1 only: run more Eq. (13) updates against the teacher."""
     progress: Callable[[int], Any] | None = None
-    stats: dict[str, float] = field(default_factory=dict)
 
 
 class ContinualMethod:
