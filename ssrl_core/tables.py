@@ -37,6 +37,10 @@ TABLES: dict[str, dict[str, Any]] = {
 }
 """Row sets of the paper's tables: (label, method, config overrides)."""
 
+RELATIVE_COST = {"ss-rl": 1.5, "ss-rl-no-pca": 1.5, "multitask": 1.3, "cril": 1.2, "vanilla-er": 1.1,
+                 "ss-rl-no-mbts": 1.05, "t-dgr": 1.0, "dgr": 1.0, "ewc": 1.0, "packnet": 1.0, "finetune": 0.7}
+"""Wall time of a trial relative to a plain one (measured at bench scale); longest trials are started first."""
+
 
 @dataclass(frozen=True)
 class Trial:
@@ -83,6 +87,7 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
     import ray
 
     todo = [t for t in trials if not (Path(cache) / t.key / "results.json").exists()]
+    todo.sort(key=lambda t: -RELATIVE_COST.get(t.config["method"], 1.0) * t.config["steps"])
     log.info("%d trials, %d cached, %d to run", len(trials), len(trials) - len(todo), len(todo))
     started = False
     if todo and not ray.is_initialized():
