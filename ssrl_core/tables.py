@@ -142,8 +142,9 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
 
 
 def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per trial: label, seed, cache key, PER, BWT, whether it came from the cache."""
-    return [{"label": t.label, "seed": t.config["seed"], "key": t.key, "PER": r["PER"], "BWT": r["BWT"], "cached": r["cached"]}
+    """Per trial: label, seed, cache key, PER, BWT, training seconds (sum of its phases), whether it came from the cache."""
+    return [{"label": t.label, "seed": t.config["seed"], "key": t.key, "PER": r["PER"], "BWT": r["BWT"],
+             "seconds": round(sum(r["timings"].values()), 1), "cached": r["cached"]}
             for t, r in zip(trials, results)]
 
 

@@ -6,7 +6,7 @@ import csv
 
 import pytest
 
-from ssrl_core.tables import TABLES, grid, run_grid, write_table
+from ssrl_core.tables import TABLES, grid, run_grid, trial_summary, write_table
 from tests.learner.synthetic import write_task_folder
 
 
@@ -17,6 +17,9 @@ def test_tiny_grid_on_local_ray(tmp_path):
     assert len(trials) == 2 * len(TABLES["ablations"]["rows"]) and len({t.key for t in trials}) == len(trials)
     results = run_grid(trials, str(tmp_path / "cache"), num_cpus=2)
     assert not any(r["cached"] for r in results)
+    summary = trial_summary(trials, results)
+    assert [(s["label"], s["seed"]) for s in summary] == [(t.label, t.config["seed"]) for t in trials]
+    assert all(s["seconds"] > 0 for s in summary)
     md = write_table("ablations", trials, results, tmp_path / "tables", "t3")
     text = md.read_text()
     for label, _, _ in TABLES["ablations"]["rows"]:

@@ -45,9 +45,6 @@ def checkpoints(tmp_path_factory):
     return good, other, broken
 
 
-
-
-
 def _heads(path: Path) -> MultiHeadPolicy:
     return MultiHeadPolicy.from_checkpoint_state(load_checkpoint(path)["policy"])
 
@@ -57,7 +54,6 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
     bag = tmp_path / "loop.mcap"
     procs = {
         "sim": start_node(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "max_episode_steps:=30", "n_tasks:=2"),
-        "policy": start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}"),
         "recorder": start_node(colcon_install, ros_env, "recorder_node", f"output:={bag}"),
     }
     try:
@@ -68,9 +64,14 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
         switch = client.create_client(ChangeState, "switch_task")
         reload = client.create_client(Trigger, "/policy_node/reload")
         watch = RecorderWatch(client)
+        # The loop starts with policy_node, so the recorder is matched first and must then record every step.
+        spin_until(client, lambda: watch.count("/task_sequence") == 1 and client.count_subscribers("/transition") >= 2,
+                   20.0, "the recorder to match the simulator")
+        procs["policy"] = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}")
         assert switch.wait_for_service(timeout_sec=20.0) and reload.wait_for_service(timeout_sec=20.0)
-        spin_until(client, lambda: watch.count("/task_sequence") == 1, 20.0, "the recorder to match the simulator")
         spin_until(client, lambda: len(transitions) >= 40, 30.0, "the closed loop to run")
+        spin_until(client, lambda: watch.count("/action") > 0 and watch.count("/active_task") > 0, 20.0,
+                   "the recorder to match policy_node")
 
         def request(task: int = 0, label: str = "") -> bool:
             req = ChangeState.Request()
@@ -93,17 +94,20 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
         n_reload = len(transitions)
         notice.publish(String(data=str(other)))
         spin_until(client, lambda: len(transitions) > n_reload + 60, 30.0, "steps after the good reload")
-        spin_until(client, lambda: watch.count("/transition") >= len(transitions), 20.0, "the recorder to catch up")
+        seen = len(transitions)  # the loop keeps running: wait for the recorder to pass this count, not a moving one
+        spin_until(client, lambda: watch.count("/transition") >= seen, 20.0, "the recorder to catch up")
     finally:
         outs = {name: stop(p) for name, p in procs.items()}
-    assert all(p.returncode == 0 for p in procs.values()), outs
+    failed = {name: (p.returncode, outs[name][-3000:]) for name, p in procs.items() if p.returncode != 0}
+    assert not failed, failed
     assert "/switch_task refused" in outs["policy"] and "refused checkpoint" in outs["policy"]
     assert "skipped observation" in outs["policy"]
 
     # Every recorded step's action is the output of the head of its task, old weights then new.
     old, new = _heads(good), _heads(other)
     recorded = list(iter_transitions(bag))
-    assert len(recorded) >= len(transitions) - 5
+    missing = {(t.episode, t.step) for t in transitions} - {(t.episode, t.step) for t in recorded}
+    assert not missing, f"{len(missing)} of the {len(transitions)} steps seen are not in the recording"
     which = []
     for t in recorded:
         a_old = np.clip(old.numpy_head(t.task)(t.obs), -1, 1)
