@@ -2,7 +2,8 @@
 
 Files use MCAP profile ``ros2``, ``ros2msg`` schemas, CDR messages and zstd chunks,
 so ``ros2 bag``, Foxglove and rosbags read them. Transitions are on topic
-``/transition`` (``std_msgs/Float64MultiArray``, layout in :mod:`ssrl_core.data`).
+``/transition`` (``std_msgs/Float64MultiArray`` as sim_node publishes them, or the
+half-size ``std_msgs/Float32MultiArray`` the collector writes; layout in :mod:`ssrl_core.data`).
 Metadata record ``ssrl.dataset`` describes the data (family, task, quality, collector
 settings); record ``ssrl.summary``, written on close, holds the transition count so a
 reader can prove that nothing is missing.
@@ -30,6 +31,9 @@ from ssrl_core.tasks import TaskSequence
 
 TRANSITION_TOPIC = "/transition"
 TRANSITION_TYPE = "std_msgs/msg/Float64MultiArray"
+TRANSITION_TYPE_F32 = "std_msgs/msg/Float32MultiArray"
+TRANSITION_TYPES = (TRANSITION_TYPE, TRANSITION_TYPE_F32)
+"""Message types a transition may be stored as (standard ``std_msgs`` arrays)."""
 DATASET_METADATA = "ssrl.dataset"
 SUMMARY_METADATA = "ssrl.summary"
 FORMAT_VERSION = "1"
@@ -50,8 +54,9 @@ class BagError(RuntimeError):
         super().__init__(f"{self.path}: {reason} ({len(recovered)} transitions recovered before it)")
 
 
-def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray) -> bytes:
-    """CDR (little-endian, ROS 2) bytes of a ``std_msgs/Float64MultiArray``."""
+def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray, dtype: str = "<f8") -> bytes:
+    """CDR (little-endian, ROS 2) bytes of a ``std_msgs/Float64MultiArray`` (``Float32MultiArray``
+    with ``dtype="<f4"``)."""
     out = bytearray(b"\x00\x01\x00\x00")
 
     def align(n: int) -> None:
@@ -66,9 +71,9 @@ def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray) -
         out += struct.pack("<II", size, size)
     align(4)
     out += struct.pack("<I", 0)  # data_offset
-    values = np.ascontiguousarray(data, dtype="<f8")
+    values = np.ascontiguousarray(data, dtype=dtype)
     out += struct.pack("<I", values.size)
-    align(8)
+    align(values.itemsize)
     out += values.tobytes()
     return bytes(out)
 
@@ -126,11 +131,12 @@ class BagWriter:
         if topic == TRANSITION_TOPIC:
             self.n_transitions += 1
 
-    def write_transition(self, t: Transition, log_time_ns: int) -> None:
-        """Write one transition on ``/transition``."""
+    def write_transition(self, t: Transition, log_time_ns: int, float32: bool = False) -> None:
+        """Write one transition on ``/transition`` (as ``Float32MultiArray`` when ``float32``)."""
         dims = (t.obs.size, t.action.size)
         layout = self._layouts.setdefault(dims, layout_sizes(*dims))
-        self.write_raw(TRANSITION_TOPIC, TRANSITION_TYPE, encode_float64_multiarray(layout, pack_transition(t)), log_time_ns)
+        type_name, dtype = (TRANSITION_TYPE_F32, "<f4") if float32 else (TRANSITION_TYPE, "<f8")
+        self.write_raw(TRANSITION_TOPIC, type_name, encode_float64_multiarray(layout, pack_transition(t), dtype), log_time_ns)
 
     def close(self, summary: dict[str, Any] | None = None, dataset: dict[str, str] | None = None) -> Path:
         """Write the summary record (and late ``dataset`` metadata), finish the file, move it into place."""
@@ -203,9 +209,9 @@ class _Scan:
     def _decoder(self, channel: Channel) -> Any:
         if channel.id not in self._decoders:
             schema = self._schemas.get(channel.schema_id)
-            if schema is None or schema.name != TRANSITION_TYPE:
+            if schema is None or schema.name not in TRANSITION_TYPES:
                 found = None if schema is None else schema.name
-                raise ValueError(f"topic {channel.topic} has type {found}, expected {TRANSITION_TYPE}")
+                raise ValueError(f"topic {channel.topic} has type {found}, expected one of {', '.join(TRANSITION_TYPES)}")
             self._decoders[channel.id] = self._factory.decoder_for(channel.message_encoding, schema)
         return self._decoders[channel.id]
 

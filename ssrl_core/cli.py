@@ -37,9 +37,11 @@ def _overrides(args: argparse.Namespace, cls: type) -> dict:
 def _cmd_collect(args: argparse.Namespace) -> int:
     from ssrl_core.collect import CollectConfig, collect
 
-    cfg = CollectConfig.for_scale(args.scale, **_overrides(args, CollectConfig)).validate()
+    overrides = _overrides(args, CollectConfig)
+    families = overrides.pop("family", "cheetah-vel").split(",")
+    cfgs = [CollectConfig.for_scale(args.scale, family, **overrides).validate() for family in families]
     only = tuple(int(x) for x in args.tasks.split(",")) if args.tasks else None
-    records = collect(cfg, args.out, jobs=args.jobs, only=only)
+    records = collect(cfgs, args.out, jobs=args.jobs, only=only)
     print(json.dumps(records, indent=2))
     return 0
 
@@ -60,7 +62,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import grid, run_grid, trial_summary, write_table
+    from ssrl_core.tables import floors, grid, run_grid, trial_summary, write_table
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = {"steps": args.steps} if args.steps else {}
@@ -68,12 +70,15 @@ def _cmd_table(args: argparse.Namespace) -> int:
     grids = {t: grid(t, args.bags, args.scale, seeds, **overrides) for t in tables}
     everything = list({trial.key: trial for trials in grids.values() for trial in trials}.values())
     start = time.time()
-    results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus)))
+    results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
+                                                              args.results)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
+    c = everything[0].config
+    floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"])
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
         suffix = f"-steps{args.steps}" if args.steps else ""
-        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}")
+        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows)
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
     print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")
@@ -100,24 +105,39 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ssrl_core.bag import read_transitions
+
     status = 0
     for path in args.bags:
         try:
-            n, episodes = 0, set()
-            for t in iter_transitions(path):
-                n += 1
-                episodes.add(t.episode)
-            info = read_info(path)
-            print(f"{path}: {n} transitions, {len(episodes)} episodes, {Path(path).stat().st_size / max(n, 1):.0f} B/transition")
-            for key in ("family", "quality", "medium_threshold", "random_return"):
-                if key in info.dataset:
-                    print(f"  {key}: {info.dataset[key]}")
-            for key, value in info.summary.items():
-                if key != "episode_returns":
-                    print(f"  {key}: {value}")
+            arrays, info = read_transitions(path)
         except BagError as exc:
             print(f"error: {exc}", file=sys.stderr)
             status = 1
+            continue
+        n = len(arrays)
+        whole = int((arrays.terminated | arrays.truncated).sum())
+        returns = arrays.episode_returns()[:whole] if whole else arrays.episode_returns()
+        print(f"{path}: {n} transitions, {len(np.unique(arrays.episode))} episodes, "
+              f"{Path(path).stat().st_size / max(n, 1):.0f} B/transition")
+        task = info.json("task", {})
+        if task:
+            params = {k: (round(v, 4) if isinstance(v, float) else "per-element multipliers") for k, v in task["params"].items()}
+            print(f"  task: {info.dataset.get('family', '?')}-{task['index']} {params}, quality {info.dataset.get('quality', '?')}")
+        print(f"  episode returns: {len(returns)} whole, mean {np.mean(returns):.1f}, max {np.max(returns):.1f}, "
+              f"min {np.min(returns):.1f}")
+        rec = info.json("collection")
+        if rec:
+            print(f"  returns: uniform random {rec['random_return']:.1f}, zero action {rec['zero_return']:.1f}, "
+                  f"reference {rec['reference_return']:.1f} (best SAC evaluation of {rec['sac_steps']} steps)")
+            print(f"  medium: threshold {rec['medium_threshold']:.1f}, first reached at step {rec['medium_step']} by the "
+                  f"policy of return {rec['medium_policy_return']:.1f}")
+            if info.dataset.get("quality") == "mr":
+                print(f"  warm-up (uniform random): {rec['warmup_share_mr']:.1%} of the file")
+            if rec["zero_return"] >= rec["medium_threshold"]:
+                print("  note: standing still (zero action) already scores at or above the medium threshold")
     return status
 
 
@@ -152,7 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
-    p.add_argument("--cache", default="runs/cache", help="run cache, keyed by resolved config")
+    p.add_argument("--cache", default="runs/cache", help="run directories and shared teachers (checkpoints stay here)")
+    p.add_argument("--results", default="benchmarks/results/trials",
+                   help="one small result file per finished trial, keyed by config and data content; tables are built from them")
     p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go")
     p.set_defaults(func=_cmd_table)
     p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")

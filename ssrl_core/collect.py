@@ -1,18 +1,22 @@
-"""Offline dataset collection with online SAC (stable-baselines3), per task of a sequence.
+"""Offline datasets M-R and M as slices of one online SAC run per task (SBX, JAX).
 
-For each task, SAC trains online; every environment step it takes is recorded. When
-the deterministic policy's evaluation return reaches *medium*,
+For each task, SAC (``sbx-rl``) trains online for ``sac_steps`` environment steps; the
+first ``learning_starts`` steps are uniform random (the warm-up). Every
+``eval_interval`` steps the deterministic policy is evaluated and its parameters kept.
+When the run is over (:func:`medium_slice`):
 
-    medium threshold = R_random + (R_expert - R_random) / 3,
+    reference R_ref   = the best evaluation the run reached (a return a policy achieved),
+    medium threshold  = R_random + (R_ref - R_random) * medium_fraction   (1/3),
+    t_m               = the step of the first evaluation at or above the threshold,
 
-(R_random: mean return of uniform random actions, measured; R_expert: the family's
-reference return of SAC trained long, :data:`EXPERT_RETURN`), training stops and:
+* **M-R** (medium-replay) = every transition of the run from its first step to
+  ``max(t_m, mr_floor)`` (the online buffer until the policy first reached medium, never
+  fewer than ``mr_floor`` transitions);
+* **M** (medium) = ``m_transitions`` steps of the policy of step t_m, stochastic actions.
 
-* **M-R** (medium-replay) = every transition SAC collected up to that point;
-* **M** (medium) = rollouts of that medium policy (stochastic actions).
-
-If the step budget runs out first, the data is written all the same and the files'
-metadata say ``medium_reached: false`` with the return reached.
+Every file records, for its task: the returns of uniform-random actions, zero actions,
+the reference, the threshold and the medium policy, the data's episode returns and
+the warm-up share (``ssrl inspect`` prints them).
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ import dataclasses
 import json
 import logging
 import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -32,16 +37,15 @@ import numpy as np
 from ssrl_core.bag import BagWriter, is_complete, read_info
 from ssrl_core.data import Transition
 from ssrl_core.envs import TaskEnv
-from ssrl_core.tasks import TaskSequence, TaskSpec, check_family, sample_sequence
+from ssrl_core.tasks import FAMILIES, TaskSequence, TaskSpec, check_family, sample_sequence
 
 log = logging.getLogger(__name__)
 
-EXPERT_RETURN = {"cheetah-vel": 0.0, "ant-dir": 3000.0, "walker-dir": 4000.0}
-"""Reference return of a long-trained SAC per family: cheetah-vel's reward is at most 0
-(perfect tracking with zero control); ant-dir and walker-dir use typical 1M-step SAC
-returns of Ant-v5 / Walker2d-v5."""
-
 QUALITIES = ("mr", "m")
+
+BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 120_000}
+"""SAC budget per task at bench scale (40k steps left cheetah-vel's fast targets near standing
+still; bags/README.md gives what each budget reached)."""
 
 
 @dataclass(frozen=True)
@@ -54,39 +58,50 @@ class CollectConfig:
     """Seed of the task sequence, SAC and the environments."""
     n_tasks: int = 5
     """Length of the task sequence."""
-    max_steps: int = 20_000
-    """SAC environment-step budget per task (M-R holds at most this many transitions)."""
+    sac_steps: int = 40_000
+    """SAC environment steps per task; the reference is the best evaluation within them."""
     learning_starts: int = 1_000
-    """Uniform-random steps before SAC starts learning."""
-    eval_interval: int = 2_000
-    """Environment steps between evaluations of the policy."""
-    eval_episodes: int = 2
-    """Episodes per evaluation (and for the random-policy return)."""
-    m_transitions: int = 3_000
+    """Uniform-random warm-up steps before SAC learns (at most 10 % of ``mr_floor``)."""
+    eval_interval: int = 5_000
+    """Environment steps between evaluations of the deterministic policy."""
+    eval_episodes: int = 5
+    """Episodes per evaluation, and for the uniform-random and zero-action returns."""
+    mr_floor: int = 30_000
+    """M-R holds at least this many transitions (more when medium comes later)."""
+    m_transitions: int = 10_000
     """Transitions of the M dataset, rolled out with the medium policy."""
     max_episode_steps: int = 1_000
     """Episode horizon."""
     medium_fraction: float = 1.0 / 3.0
-    """Fraction of the random-to-expert gap that defines medium."""
+    """Fraction of the way from uniform random to the reference that defines medium."""
+    float32: bool = True
+    """Store transitions as ``std_msgs/Float32MultiArray`` (half the size of float64)."""
 
     @staticmethod
-    def for_scale(scale: str, **overrides: Any) -> "CollectConfig":
+    def for_scale(scale: str, family: str = "cheetah-vel", **overrides: Any) -> "CollectConfig":
         """Config of a named scale: ``smoke`` (seconds), ``bench`` (minutes per task), ``paper``."""
         presets = {
-            "smoke": dict(max_steps=400, learning_starts=100, eval_interval=200, eval_episodes=1, m_transitions=200, max_episode_steps=100),
-            "bench": dict(),
-            "paper": dict(max_steps=300_000, learning_starts=10_000, eval_interval=5_000, eval_episodes=5, m_transitions=100_000),
+            "smoke": dict(sac_steps=600, learning_starts=40, eval_interval=200, eval_episodes=1, mr_floor=400,
+                          m_transitions=200, max_episode_steps=100),
+            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)]),
+            "paper": dict(sac_steps=1_000_000, learning_starts=10_000, eval_interval=10_000, mr_floor=200_000,
+                          m_transitions=100_000),
         }
         if scale not in presets:
             raise ValueError(f"unknown scale {scale!r}; expected one of {', '.join(presets)}")
-        return dataclasses.replace(CollectConfig(), **{**presets[scale], **overrides})
+        return dataclasses.replace(CollectConfig(family=family), **{**presets[scale], **overrides})
 
     def validate(self) -> "CollectConfig":
         """Raise ValueError for settings that cannot work."""
         check_family(self.family)
-        for name in ("n_tasks", "max_steps", "eval_interval", "eval_episodes", "m_transitions", "max_episode_steps"):
+        for name in ("n_tasks", "sac_steps", "eval_interval", "eval_episodes", "mr_floor", "m_transitions",
+                     "max_episode_steps", "learning_starts"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.mr_floor > self.sac_steps:
+            raise ValueError(f"mr_floor {self.mr_floor} exceeds the SAC budget sac_steps {self.sac_steps}")
+        if self.learning_starts > 0.1 * self.mr_floor:
+            raise ValueError(f"learning_starts {self.learning_starts} is more than 10 % of mr_floor {self.mr_floor}")
         if not 0.0 < self.medium_fraction <= 1.0:
             raise ValueError(f"medium_fraction must be in (0, 1], got {self.medium_fraction}")
         return self
@@ -99,134 +114,167 @@ def bag_path(out: str | Path, family: str, quality: str, task_index: int) -> Pat
     return Path(out) / family / quality / f"task-{task_index}.mcap"
 
 
-class RecordingEnv(gym.Wrapper):
-    """Writes every step of the wrapped :class:`TaskEnv` to a :class:`BagWriter`."""
+@dataclass(frozen=True)
+class MediumSlice:
+    """Where medium lies in one SAC run (see the module docstring)."""
 
-    def __init__(self, env: TaskEnv, writer: BagWriter):
+    reference: float
+    """R_ref: the best evaluation return of the run."""
+    threshold: float
+    """R_random + (R_ref - R_random) * medium_fraction."""
+    medium_step: int
+    """t_m: step of the first evaluation at or above the threshold."""
+    medium_return: float
+    """That evaluation's return (the medium policy's)."""
+    mr_end: int
+    """M-R holds the run's transitions [0, mr_end) = [0, max(t_m, floor))."""
+
+
+def medium_slice(evals: list[tuple[int, float]], random_return: float, fraction: float, floor: int) -> MediumSlice:
+    """The medium rule on a run's ``(step, return)`` evaluations, in step order."""
+    if not evals:
+        raise ValueError("a run without evaluations has no medium policy")
+    reference = max(r for _, r in evals)
+    threshold = random_return + (reference - random_return) * fraction
+    step, ret = next((s, r) for s, r in evals if r >= threshold)
+    return MediumSlice(reference, threshold, step, ret, max(step, floor))
+
+
+class _Recorder(gym.Wrapper):
+    """Keeps every step of the wrapped :class:`TaskEnv` in memory (the online buffer)."""
+
+    def __init__(self, env: TaskEnv):
         super().__init__(env)
-        self.writer = writer
         self.episode = -1
+        self.steps: list[Transition] = []
         self._obs: np.ndarray | None = None
-        self._t = 0
-        self._dt_ns = int(round(env.dt * 1e9))
-        self.returns: list[float] = []
-        self._ret = 0.0
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self.episode += 1
         self._obs = np.asarray(obs, dtype=np.float64).copy()
-        self._ret = 0.0
         return obs, info
 
     def step(self, action):
         if self._obs is None:
-            raise RuntimeError("RecordingEnv.step called before reset")
+            raise RuntimeError("step called before reset")
         action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.writer.write_transition(
-            Transition(self._obs, action, float(reward), np.asarray(obs, dtype=np.float64).copy(), terminated, truncated,
-                       self.env.task.index, self.episode, self.env.elapsed_steps - 1),
-            self._t * self._dt_ns,
-        )
-        self._t += 1
-        self._ret += float(reward)
-        if terminated or truncated:
-            self.returns.append(self._ret)
-        self._obs = np.asarray(obs, dtype=np.float64).copy()
+        nxt = np.asarray(obs, dtype=np.float64).copy()
+        self.steps.append(Transition(self._obs, action, float(reward), nxt, terminated, truncated,
+                                     self.env.task.index, self.episode, self.env.elapsed_steps - 1))
+        self._obs = nxt
         return obs, reward, terminated, truncated, info
 
 
-def _evaluate(env: TaskEnv, act, episodes: int, seed: int) -> float:
+def _rollout(env: TaskEnv, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int) -> list[float]:
     returns = []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         done, ret = False, 0.0
         while not done:
             obs, r, term, trunc, _ = env.step(act(obs))
-            ret += r
+            ret += float(r)
             done = term or trunc
         returns.append(ret)
-    return float(np.mean(returns))
+    return returns
 
 
-def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out: str | Path, position: int = 0) -> dict[str, Any]:
-    """Collect M-R and M of one task; returns the collection record (also in the files)."""
-    import torch
-    from stable_baselines3 import SAC
+def episode_stats(steps: list[Transition]) -> dict[str, Any]:
+    """Count, mean, max and min of the whole episodes' returns among ``steps``, with the partial last one dropped."""
+    returns, ret = [], 0.0
+    for t in steps:
+        ret += t.reward
+        if t.terminated or t.truncated:
+            returns.append(ret)
+            ret = 0.0
+    if not returns:
+        return {"count": 0, "mean": None, "max": None, "min": None}
+    return {"count": len(returns), "mean": float(np.mean(returns)), "max": float(np.max(returns)), "min": float(np.min(returns))}
+
+
+def _write(path: Path, meta: dict[str, str], steps: list[Transition], dt: float, float32: bool) -> int:
+    writer = BagWriter(path, meta)
+    dt_ns = int(round(dt * 1e9))
+    try:
+        for k, t in enumerate(steps):
+            writer.write_transition(t, k * dt_ns, float32=float32)
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close({"n_episodes": len({t.episode for t in steps})})
+    return writer.n_transitions
+
+
+def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out: str | Path) -> dict[str, Any]:
+    """Collect M-R and M of one task; returns the collection record (also in both files)."""
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    from sbx import SAC
     from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
 
-    torch.set_num_threads(1)
     seed = cfg.seed * 1000 + task.index
-    paths = {q: bag_path(out, cfg.family, q, task.index) for q in QUALITIES}
     start = time.time()
     eval_env = TaskEnv(cfg.family, task, cfg.max_episode_steps)
+    act_shape = eval_env.action_space.shape
     rng = np.random.default_rng(seed)
-    random_return = _evaluate(eval_env, lambda _o: rng.uniform(-1, 1, eval_env.action_space.shape), cfg.eval_episodes, seed + 10_000)
-    expert = EXPERT_RETURN[cfg.family]
-    threshold = random_return + (expert - random_return) * cfg.medium_fraction
-    meta = {
-        "family": cfg.family,
-        "task": json.dumps(task.to_dict()),
-        "sequence": sequence.to_json(),
-        "obs_dim": str(eval_env.observation_space.shape[0]),
-        "act_dim": str(eval_env.action_space.shape[0]),
-        "dt": repr(eval_env.dt),
-        "max_episode_steps": str(cfg.max_episode_steps),
-        "collector": json.dumps(dataclasses.asdict(cfg), sort_keys=True),
-        "random_return": repr(random_return),
-        "expert_return": repr(expert),
-        "medium_threshold": repr(threshold),
-    }
-    mr_writer = BagWriter(paths["mr"], {**meta, "quality": "mr"})
-    env = RecordingEnv(TaskEnv(cfg.family, task, cfg.max_episode_steps), mr_writer)
-    bar = tqdm(total=cfg.max_steps, desc=f"{task.name} SAC", position=position, leave=False, mininterval=2.0)
-    state = {"eval": float("-inf"), "reached": False, "steps": 0}
+    random_returns = _rollout(eval_env, lambda _o: rng.uniform(-1, 1, act_shape), cfg.eval_episodes, seed + 10_000)
+    zero_returns = _rollout(eval_env, lambda _o: np.zeros(act_shape), cfg.eval_episodes, seed + 10_000)
+    random_return = float(np.mean(random_returns))
+    env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
+    evals: list[tuple[int, float]] = []
+    snapshots: dict[int, Any] = {}
 
-    class _Medium(BaseCallback):
+    class _Evaluate(BaseCallback):
         def _on_step(self) -> bool:
-            bar.update(1)
-            state["steps"] = self.num_timesteps
-            if self.num_timesteps % cfg.eval_interval == 0 and self.num_timesteps >= cfg.learning_starts:
-                state["eval"] = _evaluate(eval_env, lambda o: self.model.predict(o, deterministic=True)[0], cfg.eval_episodes, seed + 20_000)
-                bar.set_postfix(eval=f"{state['eval']:.0f}", goal=f"{threshold:.0f}")
-                if state["eval"] >= threshold:
-                    state["reached"] = True
-                    return False
+            n = self.num_timesteps
+            if n % cfg.eval_interval == 0 and n >= cfg.learning_starts:
+                policy = self.model.policy
+                ret = float(np.mean(_rollout(eval_env, lambda o: policy.predict(o, deterministic=True)[0],
+                                             cfg.eval_episodes, seed + 20_000)))
+                evals.append((n, ret))
+                snapshots[n] = policy.actor_state  # immutable pytree: a reference is a snapshot
+                rate = n / (time.time() - start)
+                log.info("%s: %d/%d SAC steps, %.0f steps/s, eval %.1f (best %.1f), %.1f min left", task.name, n,
+                         cfg.sac_steps, rate, ret, max(r for _, r in evals), (cfg.sac_steps - n) / rate / 60)
             return True
 
-    try:
-        model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.max_steps,
-                    device="cpu", verbose=0)
-        model.learn(total_timesteps=cfg.max_steps, callback=_Medium())
-        if not state["reached"]:
-            state["eval"] = _evaluate(eval_env, lambda o: model.predict(o, deterministic=True)[0], cfg.eval_episodes, seed + 20_000)
-    except BaseException:
-        mr_writer.abort()
-        bar.close()
-        raise
-    bar.close()
+    model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps, verbose=0)
+    model.learn(total_timesteps=cfg.sac_steps, callback=_Evaluate())
     sac_wall = time.time() - start
-    record = {"medium_reached": state["reached"], "policy_return": state["eval"], "sac_steps": state["steps"],
-              "sac_wall_s": round(sac_wall, 1)}
-    mr_writer.close({**record, "episode_returns": env.returns})
+    sl = medium_slice(evals, random_return, cfg.medium_fraction, cfg.mr_floor)
+    mr_steps = env.steps[: sl.mr_end]
 
-    m_writer = BagWriter(paths["m"], {**meta, "quality": "m"})
-    m_env = RecordingEnv(TaskEnv(cfg.family, task, cfg.max_episode_steps), m_writer)
-    try:
-        obs, _ = m_env.reset(seed=seed + 30_000)
-        for _ in range(cfg.m_transitions):
-            obs, _, term, trunc, _ = m_env.step(model.predict(obs, deterministic=False)[0])
-            if term or trunc:
-                obs, _ = m_env.reset()
-    except BaseException:
-        m_writer.abort()
-        raise
-    m_writer.close({**record, "episode_returns": m_env.returns})
-    record.update(task=task.name, threshold=threshold, random_return=random_return, wall_s=round(time.time() - start, 1),
-                  mr_transitions=mr_writer.n_transitions, m_transitions=m_writer.n_transitions)
-    log.info("collected %s: %s", task.describe(), record)
+    model.policy.actor_state = snapshots[sl.medium_step]
+    m_env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
+    obs, _ = m_env.reset(seed=seed + 30_000)
+    for _ in range(cfg.m_transitions):
+        obs, _, term, trunc, _ = m_env.step(model.predict(obs, deterministic=False)[0])
+        if term or trunc:
+            obs, _ = m_env.reset()
+
+    record = {
+        "task": task.name, "random_return": random_return, "zero_return": float(np.mean(zero_returns)),
+        "reference_return": sl.reference, "medium_threshold": sl.threshold, "medium_step": sl.medium_step,
+        "medium_policy_return": sl.medium_return, "evaluations": evals, "sac_steps": cfg.sac_steps,
+        "sac_wall_s": round(sac_wall, 1), "warmup_share_mr": cfg.learning_starts / len(mr_steps),
+        "mr_transitions": len(mr_steps), "m_transitions": len(m_env.steps),
+        "mr_episodes": episode_stats(mr_steps), "m_episodes": episode_stats(m_env.steps),
+    }
+    meta = {
+        "family": cfg.family, "task": json.dumps(task.to_dict()), "sequence": sequence.to_json(),
+        "obs_dim": str(eval_env.observation_space.shape[0]), "act_dim": str(act_shape[0]), "dt": repr(eval_env.dt),
+        "max_episode_steps": str(cfg.max_episode_steps), "collector": json.dumps(dataclasses.asdict(cfg), sort_keys=True),
+        "collection": json.dumps(record),
+        **{k: repr(record[k]) for k in ("random_return", "zero_return", "reference_return", "medium_threshold",
+                                         "medium_policy_return")},
+    }
+    paths = {q: bag_path(out, cfg.family, q, task.index) for q in QUALITIES}
+    _write(paths["mr"], {**meta, "quality": "mr"}, mr_steps, eval_env.dt, cfg.float32)
+    _write(paths["m"], {**meta, "quality": "m"}, m_env.steps, eval_env.dt, cfg.float32)
+    record["wall_s"] = round(time.time() - start, 1)
+    log.info("collected %s in %.0f s: reference %.1f, threshold %.1f reached at step %d, M-R %d transitions "
+             "(best episode %s), M policy %.1f", task.name, record["wall_s"], sl.reference, sl.threshold,
+             sl.medium_step, len(mr_steps), record["mr_episodes"]["max"], sl.medium_return)
     return record
 
 
@@ -241,29 +289,36 @@ def _done(cfg: CollectConfig, out: str | Path, task: TaskSpec) -> bool:
     return True
 
 
-def _worker(args: tuple[CollectConfig, TaskSequence, TaskSpec, str, int]) -> dict[str, Any]:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
+def _worker(args: tuple[CollectConfig, TaskSequence, TaskSpec, str]) -> dict[str, Any]:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     return collect_task(*args)
 
 
-def collect(cfg: CollectConfig, out: str | Path, jobs: int = 2, only: tuple[int, ...] | None = None) -> list[dict[str, Any]]:
-    """Collect every task of the seeded sequence, ``jobs`` tasks at a time; resumes per task.
+def collect(cfgs: CollectConfig | list[CollectConfig], out: str | Path, jobs: int = 2,
+            only: tuple[int, ...] | None = None) -> list[dict[str, Any]]:
+    """Collect every task of each config's seeded sequence, ``jobs`` tasks at a time; resumes per task.
 
     Writes ``<out>/<family>/sequence.json`` and the M-R/M files of each task; a task
-    whose two files are already complete (with the same settings) is skipped.
+    whose two files are already complete (with the same settings) is skipped. Tasks of
+    several families share one pool of ``jobs`` processes, in the order given.
     """
-    cfg.validate()
-    sequence = sample_sequence(cfg.family, cfg.seed, cfg.n_tasks)
-    family_dir = Path(out) / cfg.family
-    family_dir.mkdir(parents=True, exist_ok=True)
-    seq_file = family_dir / "sequence.json"
-    if seq_file.exists() and TaskSequence.load(seq_file) != sequence:
-        raise ValueError(f"{seq_file} holds another task sequence; choose another output folder")
-    sequence.save(seq_file)
-    todo = [t for t in sequence.tasks if (only is None or t.index in only) and not _done(cfg, out, t)]
-    log.info("collecting %d of %d %s tasks with %d job(s)", len(todo), len(sequence), cfg.family, jobs)
-    args = [(cfg, sequence, t, str(out), k % max(jobs, 1)) for k, t in enumerate(todo)]
+    todo = []
+    for cfg in [cfgs] if isinstance(cfgs, CollectConfig) else cfgs:
+        cfg.validate()
+        sequence = sample_sequence(cfg.family, cfg.seed, cfg.n_tasks)
+        family_dir = Path(out) / cfg.family
+        family_dir.mkdir(parents=True, exist_ok=True)
+        seq_file = family_dir / "sequence.json"
+        if seq_file.exists() and TaskSequence.load(seq_file) != sequence:
+            raise ValueError(f"{seq_file} holds another task sequence; choose another output folder")
+        sequence.save(seq_file)
+        todo += [(cfg, sequence, t, str(out)) for t in sequence.tasks
+                 if (only is None or t.index in only) and not _done(cfg, out, t)]
+    log.info("collecting %d task(s) with %d job(s)", len(todo), jobs)
     if jobs <= 1 or len(todo) <= 1:
-        return [collect_task(*a) for a in args]
-    with mp.get_context("spawn").Pool(min(jobs, len(todo))) as pool:
-        return list(pool.imap(_worker, args))
+        return [collect_task(*a) for a in todo]
+    with mp.get_context("spawn").Pool(min(jobs, len(todo)), maxtasksperchild=1) as pool:
+        return list(pool.imap_unordered(_worker, todo))
+
+
+__all__ = ["FAMILIES", "CollectConfig", "MediumSlice", "bag_path", "collect", "collect_task", "medium_slice"]

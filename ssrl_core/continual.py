@@ -1,10 +1,12 @@
 """The continual offline learner: Algorithm 1 of the paper over a task sequence.
 
-For each task i: **Phase 1** trains the TD3+BC teacher μ_i on D_i and, in the same
-loop, the multi-head policy π by Dual Behaviour Cloning (Eq. 13) while replaying the
-buffers B_j of earlier tasks; **Phase 2** fits the stitching models (Eqs. 1-6);
-**Phase 3** stitches D_i into D̂_i and selects B_i by PCA similarity (Eqs. 7-11); then
-every learned head j ≤ i is evaluated in MuJoCo, filling a[i][j] for PER/BWT (Eq. 14).
+For each task i: **Phase 1** trains the TD3+BC teacher μ_i on D_i (first, cached and
+shared by every method: :mod:`ssrl_core.teachers`; or, with ``schedule="joint"``, in the
+same loop as π) and the multi-head policy π by Dual Behaviour Cloning (Eq. 13) while
+replaying the buffers B_j of earlier tasks; **Phase 2** fits the stitching models (Eqs.
+1-6); **Phase 3** stitches D_i into D̂_i, selects B_i by PCA similarity (Eqs. 7-11) and
+labels B_i's states with μ_i(s) (the replay target of OER's DBC code); then every learned
+head j ≤ i is evaluated in MuJoCo, filling a[i][j] for PER/BWT (Eq. 14).
 A checkpoint is written after every phase; a run resumes from the last one and, each
 phase being seeded from (seed, task, phase), reaches the same result.
 """
@@ -35,6 +37,7 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import split_trajectories
 from ssrl_core.stitching import MBTSConfig
 from ssrl_core.td3bc import TD3BC, TD3BCConfig
+from ssrl_core.teachers import Teacher, load_or_train
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +45,10 @@ METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "
            "ss-rl-no-mbts")
 """Learners of this loop: SS-RL, the baselines of the paper and the ablations (``ssrl_core.baselines``)."""
 PHASES = (1, 2, 3)
+BENCH_TEACHER_STEPS = 30_000
+"""Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
+BENCH_STEPS = 10_000
+"""π updates per task at bench scale."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +60,13 @@ class LearnConfig:
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000
-    """Phase-1 updates per task (teacher and π together)."""
+    """Phase-1 updates of π per task (Eq. 13); with ``schedule="joint"`` also the teacher's."""
+    teacher_steps: int = 150_000
+    """TD3+BC updates of each teacher μ_i (``schedule="sequential"``)."""
+    schedule: str = "sequential"
+    """sequential: μ_i trained first (cached, shared by all methods), then π distilled; joint: Algorithm 1's single loop."""
+    replay_target: str = "teacher"
+    """What head j copies on B_j's states in Eq. (13): teacher = μ_j(s) (OER's DBC code), data = the stored action."""
     batch_size: int = 256
     """Batch of D_i per update (and of each replayed buffer)."""
     lambda_r: float = 1.0
@@ -97,6 +110,12 @@ class LearnConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.lambda_r < 0:
             raise ValueError(f"lambda_r must be >= 0, got {self.lambda_r}")
+        if self.schedule not in ("sequential", "joint"):
+            raise ValueError(f"schedule must be sequential or joint, got {self.schedule!r}")
+        if self.replay_target not in ("teacher", "data"):
+            raise ValueError(f"replay_target must be teacher or data, got {self.replay_target!r}")
+        if self.teacher_steps < 1:
+            raise ValueError(f"teacher_steps must be >= 1, got {self.teacher_steps}")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -121,7 +140,7 @@ class LearnConfig:
         """``smoke`` (seconds; tests), ``bench`` (one family within about an hour here), ``paper``."""
         if scale == "smoke":
             base = LearnConfig(
-                steps=120, batch_size=64, buffer_size=4, candidates=8, segment_length=25, pca_steps=10,
+                steps=120, teacher_steps=120, batch_size=64, buffer_size=4, candidates=8, segment_length=25, pca_steps=10,
                 eval_episodes=1, eval_interval=60, max_episode_steps=50, policy_hidden=(64, 64),
                 teacher=TD3BCConfig(hidden=(64, 64)),
                 mbts=MBTSConfig(dynamics=DynamicsConfig(members=3, elites=2, hidden=(32, 32), max_updates=60, eval_every=30),
@@ -131,8 +150,8 @@ class LearnConfig:
                                          tdgr_horizon=8, diffusion_steps=10, cril_rollout=5))
         elif scale == "bench":
             base = LearnConfig(
-                steps=10_000, buffer_size=20, candidates=80, segment_length=100, pca_steps=50, eval_episodes=2,
-                eval_interval=2000,
+                steps=BENCH_STEPS, teacher_steps=BENCH_TEACHER_STEPS, buffer_size=20, candidates=80, segment_length=100,
+                pca_steps=50, eval_episodes=5, eval_interval=2000,
                 mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
                                 cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2),
                 baselines=BaselineConfig(generator_updates=2000, generator_hidden=256, generated_pool=4096))
@@ -155,6 +174,40 @@ class RunState:
     curves: dict[str, list[tuple[int, float]]] = field(default_factory=dict)
     stitching: dict[str, dict[str, float]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
+    teachers: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per task name: what the shared teacher's cache records (key, training time, own-task return)."""
+
+
+class ReplayBatches:
+    """Eq. (13)'s replay term over the buffers B_j (j < task), at a bounded cost per update.
+
+    One batch of fixed size is spread over the old buffers: each sample picks a buffer j
+    uniformly, then a stored state of it, so the batch mean of (π_j(s) - target)² is an
+    unbiased estimate of (1/(i-1)) Σ_j E_{B_j} (π_j(s) - target)², whatever the number of tasks.
+    """
+
+    def __init__(self, buffers: dict[int, tuple[np.ndarray, np.ndarray]], policy: MultiHeadPolicy, task: int):
+        olds = sorted(j for j in buffers if j < task)
+        self.heads = olds
+        self.obs = [torch.from_numpy(policy.normalizers[j](buffers[j][0])) for j in olds]
+        self.targets = [torch.as_tensor(buffers[j][1], dtype=torch.float32) for j in olds]
+
+    def __bool__(self) -> bool:
+        return bool(self.heads)
+
+    def loss(self, policy: MultiHeadPolicy, batch_size: int, gen: torch.Generator) -> torch.Tensor:
+        """Mean squared error of the sampled replay batch (zero when there is no old buffer)."""
+        if not self.heads:
+            return torch.zeros(())
+        which = torch.randint(len(self.heads), (batch_size,), generator=gen)
+        total = torch.zeros(())
+        for k, j in enumerate(self.heads):
+            n = int((which == k).sum())
+            if n == 0:
+                continue
+            i = torch.randint(len(self.obs[k]), (n,), generator=gen)
+            total = total + ((policy(self.obs[k][i], j) - self.targets[k][i]) ** 2).sum()
+        return total / (batch_size * self.targets[0].shape[1])
 
 
 Event = Callable[[str, dict[str, Any]], None]
@@ -174,11 +227,15 @@ class ContinualLearner:
         on_event: called with (kind, info) at phase starts/ends, evaluations and checkpoints.
         should_stop: polled between updates; True stops the run after the last complete checkpoint.
         progress: show tqdm progress bars.
+        teacher_cache: folder of the shared teachers μ_i (``schedule="sequential"``); default
+            ``teachers/`` beside ``run_dir``.
     """
 
     def __init__(self, bags: str | Path, run_dir: str | Path, cfg: LearnConfig, on_event: Event | None = None,
-                 should_stop: Callable[[], bool] | None = None, progress: bool = True):
+                 should_stop: Callable[[], bool] | None = None, progress: bool = True,
+                 teacher_cache: str | Path | None = None):
         self.cfg = cfg.validate()
+        self.teacher_cache = Path(teacher_cache) if teacher_cache is not None else Path(run_dir).parent / "teachers"
         self.sequence, self.data = load_task_folder(bags)
         self.bags = str(bags)
         self.run_dir = Path(run_dir)
@@ -207,7 +264,8 @@ class ContinualLearner:
             "policy": state.policy.checkpoint_state(),
             "progress": {"task": state.task, "phase": state.phase},
             "buffers": {str(k): {"obs": torch.from_numpy(o), "actions": torch.from_numpy(a)} for k, (o, a) in state.buffers.items()},
-            "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings},
+            "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings,
+                        "teachers": json.dumps(state.teachers)},
             "method_state": self.method.state() if self.method is not None else {},
         }
 
@@ -226,7 +284,7 @@ class ContinualLearner:
             policy=MultiHeadPolicy.from_checkpoint_state(ck["policy"]),
             buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
             matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
-            stitching=res["stitching"], timings=res["timings"],
+            stitching=res["stitching"], timings=res["timings"], teachers=json.loads(res.get("teachers", "{}")),
         )
         if self.method is not None:
             self.method.load_state(ck["method_state"])
@@ -313,20 +371,44 @@ class ContinualLearner:
                            generator=torch.Generator().manual_seed(_phase_seed(self.cfg.seed, task, 10 + phase)),
                            seed=_phase_seed(self.cfg.seed, task, phase), max_episode_steps=self.cfg.max_episode_steps, **extra)
 
+    def _teacher(self, task: int, progress: bool = False) -> Teacher | None:
+        """μ_task: the shared cached teacher (sequential) or the one this run trained (joint); None when stopped."""
+        cfg = self.cfg
+        if cfg.schedule == "joint":
+            model = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
+            model.load_state_dict(torch.load(self.run_dir / "teachers" / f"task{task}.pt", weights_only=True))
+            return Teacher(model, Normalizer.fit(self.data[task].obs), {})
+        bar = self._bar(cfg.teacher_steps, f"task {task} teacher") if progress else None
+        return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg.teacher, cfg.teacher_steps,
+                             cfg.batch_size, cfg.seed, cfg.eval_episodes, cfg.max_episode_steps, bar, self.should_stop)
+
     def _phase1(self, state: RunState, task: int) -> None:
-        """Algorithm 1, Phase 1: TD3+BC on D_i and π by Eq. (13) (plus the method's terms), in one loop."""
+        """Algorithm 1, Phase 1: the teacher μ_i on D_i and π by Eq. (13) (plus the method's terms).
+
+        Sequential schedule: μ_i first (shared cache), then ``steps`` updates of π; joint:
+        one TD3+BC update of μ_i before every update of π, as in Algorithm 1's loop.
+        """
         cfg, policy, method = self.cfg, state.policy, self.method
         assert policy is not None and method is not None
         norm = Normalizer.fit(self.data[task].obs)
         previous = copy.deepcopy(policy).requires_grad_(False) if policy.tasks else None
         if str(task) not in policy.heads:
             policy.add_head(task, norm)
-        teacher = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
+        joint = cfg.schedule == "joint"
+        if joint:
+            teacher = Teacher(TD3BC(self.obs_dim, self.act_dim, cfg.teacher), norm, {})
+        else:
+            loaded = self._teacher(task, progress=True)
+            if loaded is None:
+                self.stopped = True
+                raise _Stop()
+            teacher = loaded
+            state.teachers[self.sequence[task].name] = teacher.info
+        set_seed(_phase_seed(cfg.seed, task, 1))
         opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
         o, a, r, o2, d = self._tensors(task, norm)
         lam = cfg.lambda_r if method.rehearsal else 0.0
-        replay = {j: (torch.from_numpy(policy.normalizers[j](bo)), torch.as_tensor(ba, dtype=torch.float32))
-                  for j, (bo, ba) in state.buffers.items() if j < task} if lam > 0 else {}
+        replay = ReplayBatches(state.buffers, policy, task) if lam > 0 else None
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, task, 1))
         bar = self._bar(cfg.steps, f"task {task} phase 1")
         offset = task * cfg.steps
@@ -334,13 +416,10 @@ class ContinualLearner:
         def update(train_teacher: bool) -> None:
             i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
             if train_teacher:
-                teacher.update(o[i], a[i], r[i], o2[i], d[i])
-            loss = ((policy(o[i], task) - teacher.act(o[i])) ** 2).mean()  # Eq. (13), first term
-            if replay:
-                old = sum(((policy(bo[k], j) - ba[k]) ** 2).mean()
-                          for j, (bo, ba) in replay.items()
-                          for k in [torch.randint(len(bo), (cfg.batch_size,), generator=gen)])
-                loss = loss + lam * old / len(replay)  # Eq. (13), replay term
+                teacher.model.update(o[i], a[i], r[i], o2[i], d[i])
+            loss = ((policy(o[i], task) - teacher.act_normalised(o[i])) ** 2).mean()  # Eq. (13), first term
+            if replay is not None:
+                loss = loss + lam * replay.loss(policy, cfg.batch_size, gen)  # Eq. (13), replay term
             loss = method.extra_loss(policy, ctx, loss)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -357,18 +436,21 @@ class ContinualLearner:
             if self.should_stop():
                 self.stopped = True
                 raise _Stop()
-            update(train_teacher=True)
+            update(train_teacher=joint)
             if bar is not None:
                 bar(1)
             if step % cfg.eval_interval == 0 or step == cfg.steps:
                 self._curve_point(state, offset + step, upto=task)
         method.end_phase1(policy, ctx)
+        if joint:
+            (self.run_dir / "teachers").mkdir(parents=True, exist_ok=True)
+            torch.save(teacher.model.state_dict(), self.run_dir / "teachers" / f"task{task}.pt")
 
     def _curve_point(self, state: RunState, global_step: int, upto: int) -> None:
         assert state.policy is not None
         for j in range(upto + 1):
-            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], 1,
-                                                10_000 + self.cfg.seed, self.cfg.max_episode_steps)))
+            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
+                                                self.cfg.seed * 1000, self.cfg.max_episode_steps)))
             state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
 
@@ -379,7 +461,14 @@ class ContinualLearner:
         if stats:
             state.stitching.setdefault(self.sequence[task].name, {}).update(stats)
         if chosen:
-            state.buffers[task] = (np.concatenate([pool[c].obs for c in chosen]), np.concatenate([pool[c].actions for c in chosen]))
+            obs = np.concatenate([pool[c].obs for c in chosen])
+            if self.cfg.replay_target == "teacher":  # B_i's targets: μ_i on the stored states (OER's DBC)
+                teacher = self._teacher(task)
+                assert teacher is not None
+                targets = teacher.act_raw(obs)
+            else:  # the stored data (or CVAE) actions
+                targets = np.concatenate([pool[c].actions for c in chosen])
+            state.buffers[task] = (obs, targets.astype(np.float32))
         self._evaluate_row(state, task)
 
     def _evaluate_row(self, state: RunState, task: int) -> None:
@@ -394,15 +483,30 @@ class ContinualLearner:
         self.on_event("evaluation", {"task": task, "row": row})
 
     def _multitask(self, state: RunState) -> None:
-        """Upper bound: all tasks' teachers and every head of π trained together on all data."""
+        """Upper bound: every head of π distilled together from all tasks' teachers on all data.
+
+        Sequential schedule: the shared cached teachers; joint: the teachers trained in the
+        same loop, round robin, one update each per π update.
+        """
         cfg, policy = self.cfg, state.policy
         assert policy is not None
         n = len(self.sequence)
-        set_seed(_phase_seed(cfg.seed, 0, 1))
         norms = [Normalizer.fit(d.obs) for d in self.data]
+        joint = cfg.schedule == "joint"
+        if joint:
+            set_seed(_phase_seed(cfg.seed, 0, 1))
+            models = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
+        else:
+            loaded = [self._teacher(j, progress=True) for j in range(n)]
+            if any(t is None for t in loaded):
+                self.stopped = True
+                return
+            models = [t.model for t in loaded if t is not None]
+            state.teachers = {self.sequence[j].name: t.info for j, t in enumerate(loaded) if t is not None}
+            set_seed(_phase_seed(cfg.seed, 0, 1))
         for j in range(n):
             policy.add_head(j, norms[j])
-        teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
+        teachers = models
         data = [self._tensors(j, norms[j]) for j in range(n)]
         opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, 0, 1))
@@ -414,10 +518,11 @@ class ContinualLearner:
             if self.should_stop():
                 self.stopped = True
                 return
-            k = (step - 1) % n  # round robin: every teacher gets `steps` updates
-            o, a, r, o2, d = data[k]
-            i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
-            teachers[k].update(o[i], a[i], r[i], o2[i], d[i])
+            if joint:
+                k = (step - 1) % n  # round robin: every teacher gets `steps` updates
+                o, a, r, o2, d = data[k]
+                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+                teachers[k].update(o[i], a[i], r[i], o2[i], d[i])
             loss = torch.zeros(())
             for j, (o, *_rest) in enumerate(data):
                 i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
@@ -442,7 +547,8 @@ class ContinualLearner:
             bwt = None
         results = {"method": self.cfg.method, "family": self.sequence.family, "sequence": self.sequence.to_dict(),
                    "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
-                   "stitching": state.stitching, "timings": state.timings, "config": self.cfg.to_dict()}
+                   "stitching": state.stitching, "timings": state.timings, "teachers": state.teachers,
+                   "config": self.cfg.to_dict()}
         (self.run_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n",
               f"PER = {per:.1f}, BWT = {'–' if bwt is None else f'{bwt:.1f}'}\n",

@@ -21,6 +21,7 @@ _KEYVALUE = ("diagnostic_msgs/KeyValue", "string key\nstring value\n")
 
 MSGDEFS: dict[str, str] = {
     "std_msgs/msg/Float64MultiArray": _join("MultiArrayLayout layout\nfloat64[] data\n", _LAYOUT, _DIM),
+    "std_msgs/msg/Float32MultiArray": _join("MultiArrayLayout layout\nfloat32[] data\n", _LAYOUT, _DIM),
     "std_msgs/msg/Float64": "float64 data\n",
     "std_msgs/msg/String": "string data\n",
     "sensor_msgs/msg/JointState": _join(

@@ -1,9 +1,17 @@
-"""The paper's tables (I-V) and Fig. 2 from method grids run on Ray, cached by resolved config.
+"""The paper's tables (I-V) and Fig. 2 from method grids run on Ray, with floors and resolved orderings.
 
 One trial = one continual run of (method, seed, setting) on one task folder. Trials run
 as Ray tasks (``num_cpus=1`` each): on a local Ray instance using this machine's cores
-by default, or on a cluster given its address. A trial whose resolved config already has
-a ``results.json`` in the cache is not run again.
+by default, or on a cluster given its address. The shared teachers μ_i of every seed are
+trained first, as Ray tasks of their own, so that no two trials train the same teacher.
+Each finished trial leaves a small result file ``<results>/<key>.json`` (matrix, curves,
+timings, config), keyed by a hash of the resolved config and the data's content; a table
+is assembled from those files, so a grid can be finished in parts and on several machines.
+
+Every table also shows the floors (zero action, uniform random, the data's mean episode)
+and the ceiling of distillation (the teachers on their own tasks), and which pairwise
+orderings are resolved: a difference of means larger than twice its standard error
+(Welch's t > 2, sample std over seeds).
 """
 
 from __future__ import annotations
@@ -12,7 +20,10 @@ import csv
 import hashlib
 import json
 import logging
+import platform
+import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +40,7 @@ TABLES: dict[str, dict[str, Any]] = {
         ("DGR", "dgr", {}), ("t-DGR", "t-dgr", {}), ("Multitask", "multitask", {}), ("SS-RL", "ss-rl", {})]},
     "ablations": {"title": "Ablations (Table III)", "rows": [
         ("Vanilla ER", "vanilla-er", {}), ("SS-RL w/o PCA", "ss-rl-no-pca", {}), ("SS-RL w/o MBTS", "ss-rl-no-mbts", {}),
-        ("SS-RL", "ss-rl", {})]},
+        ("SS-RL", "ss-rl", {}), ("SS-RL, data-action replay", "ss-rl", {"replay_target": "data"})]},
     "buffer": {"title": "Buffer size (Table IV)", "rows": [
         (f"SS-RL, buffer {n}", "ss-rl", {"buffer_size": n, "candidates": 4 * n}) for n in (50, 100, 150, 200, 300)]},
     "lambda": {"title": "Replay coefficient λ_r (Table V)", "rows": [
@@ -37,9 +48,47 @@ TABLES: dict[str, dict[str, Any]] = {
 }
 """Row sets of the paper's tables: (label, method, config overrides)."""
 
+PAPER: dict[tuple[str, str], dict[str, tuple[float | None, ...]]] = {
+    ("methods", "mr"): {
+        "PackNet": (1020.2, 500.3, 1031.5, 314.5, -404.8, 34.4), "EWC": (1016.1, 450.2, 953.6, 342.1, -451.5, 48.3),
+        "CRIL": (1340.4, 350.1, 1449.4, 474.3, -334.2, 94.5), "Finetune": (840.3, 602.7, 851.5, 722.4, -569.4, 100.7),
+        "DGR": (1390.5, 337.5, 1352.4, 481.1, -400.5, 69.1), "t-DGR": (1408.3, 302.5, 1507.6, 296.4, -372.6, 57.4),
+        "Multitask": (1593.4, None, 1583.2, None, -234.5, None), "SS-RL": (1540.3, 239.4, 1601.4, 268.5, -257.7, 32.3)},
+    ("methods", "m"): {
+        "PackNet": (1149.5, 534.7, 1204.1, 345.7, -384.4, 39.4), "EWC": (1143.1, 493.4, 1149.0, 492.3, -361.1, 68.4),
+        "CRIL": (1474.2, 371.3, 1584.7, 510.4, -336.8, 92.1), "Finetune": (1004.5, 565.4, 1042.3, 756.3, -446.1, 94.5),
+        "DGR": (1499.4, 391.6, 1512.7, 550.2, -374.4, 71.3), "t-DGR": (1549.5, 337.5, 1659.1, 361.4, -300.4, 61.7),
+        "Multitask": (1737.4, None, 1693.7, None, -204.2, None), "SS-RL": (1647.8, 307.5, 1756.1, 317.4, -221.5, 41.2)},
+    ("ablations", "mr"): {
+        "Vanilla ER": (1202.4, 417.9, 1273.8, 524.7, -431.2, 93.2),
+        "SS-RL w/o PCA": (1442.1, 266.6, 1477.5, 314.2, -318.9, 41.7),
+        "SS-RL w/o MBTS": (1273.5, 310.4, 1338.7, 396.0, -374.2, 73.9),
+        "SS-RL": (1540.3, 239.4, 1601.4, 268.5, -257.7, 32.3)},
+    ("buffer", "mr"): {f"SS-RL, buffer {n}": v for n, v in zip((50, 100, 150, 200, 300), (
+        (1442.6, 327.9, 1400.8, 318.7, -383.9, 71.6), (1521.4, 295.7, 1585.1, 328.5, -324.1, 37.3),
+        (1540.3, 239.4, 1601.4, 268.5, -257.7, 32.3), (1563.2, 204.5, 1647.2, 240.1, -246.1, 33.4),
+        (1615.7, 199.4, 1692.1, 220.7, -243.5, 30.4)))},
+    ("lambda", "mr"): {f"SS-RL, λ_r = {v}": p for v, p in zip((0.3, 0.7, 1.0, 3.0, 5.0), (
+        (1437.3, 209.6, 1425.5, 295.6, -342.4, 79.1), (1598.8, 274.6, 1645.3, 270.5, -273.8, 31.3),
+        (1540.3, 239.4, 1601.4, 268.5, -257.7, 32.3), (1449.1, 307.1, 1401.7, 289.7, -308.3, 58.2),
+        (1319.3, 234.2, 1219.2, 257.6, -328.9, 77.4)))},
+}
+"""The paper's (PER, BWT) per family (ant-dir, walker-dir, cheetah-vel), per (table, quality) and row label."""
+PAPER_FAMILIES = ("ant-dir", "walker-dir", "cheetah-vel")
+
 RELATIVE_COST = {"ss-rl": 1.5, "ss-rl-no-pca": 1.5, "multitask": 1.3, "cril": 1.2, "vanilla-er": 1.1,
                  "ss-rl-no-mbts": 1.05, "t-dgr": 1.0, "dgr": 1.0, "ewc": 1.0, "packnet": 1.0, "finetune": 0.7}
 """Wall time of a trial relative to a plain one (measured at bench scale); longest trials are started first."""
+
+
+@lru_cache(maxsize=None)
+def folder_hash(bags: str) -> str:
+    """SHA-1 of the ``task-<i>.mcap`` files' bytes of a data folder (a trial's data, wherever it lies)."""
+    h = hashlib.sha1()
+    for path in sorted(Path(bags).glob("task-*.mcap")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -52,8 +101,8 @@ class Trial:
 
     @property
     def key(self) -> str:
-        """Cache key: a hash of the resolved config and the data folder."""
-        text = json.dumps({"bags": str(Path(self.bags).resolve()), "config": self.config}, sort_keys=True)
+        """Result key: a hash of the resolved config and the data folder's content."""
+        text = json.dumps({"data": folder_hash(self.bags), "config": self.config}, sort_keys=True)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
@@ -69,72 +118,203 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
     return trials
 
 
+def _result_file(results_dir: str | Path, trial: Trial) -> Path:
+    return Path(results_dir) / f"{trial.key}.json"
+
+
 def run_trial(trial: Trial, cache: str) -> dict[str, Any]:
-    """Run one trial into ``<cache>/<key>`` unless its results are there already."""
+    """Run one trial into ``<cache>/<key>`` (resuming there) and return its results."""
     import torch
 
     torch.set_num_threads(1)
     run_dir = Path(cache) / trial.key
-    done = run_dir / "results.json"
-    if done.exists():
-        return {**json.loads(done.read_text()), "cached": True}
-    results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False).run()
-    return {**results, "cached": False}
+    start = time.time()
+    results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False,
+                               teacher_cache=Path(cache) / "teachers").run()
+    return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node()}
 
 
-def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cpus: int | None = None) -> list[dict[str, Any]]:
-    """Run the trials as Ray tasks and return their results in order."""
+def train_teachers(bags: str, config: dict[str, Any], cache: str) -> list[dict[str, Any]]:
+    """Every task's shared teacher μ_i for one seed's config, into ``<cache>/teachers``; their records."""
+    import torch
+
+    from ssrl_core.bag import load_task_folder
+    from ssrl_core.teachers import load_or_train
+
+    torch.set_num_threads(1)
+    cfg = LearnConfig.from_dict(config)
+    seq, data = load_task_folder(bags)
+    out = []
+    for task, d in zip(seq.tasks, data):
+        t = load_or_train(Path(cache) / "teachers", d, task, cfg.teacher, cfg.teacher_steps, cfg.batch_size, cfg.seed,
+                          cfg.eval_episodes, cfg.max_episode_steps)
+        assert t is not None
+        out.append(t.info)
+    return out
+
+
+def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
+    keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "trial_wall_s", "host")
+    record = {"key": trial.key, "label": trial.label, "data": folder_hash(trial.bags),
+              "bags": f"{Path(trial.bags).parent.name}/{Path(trial.bags).name}", "config": trial.config,
+              **{k: results.get(k) for k in keep}}
+    path = _result_file(results_dir, trial)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cpus: int | None = None,
+             results_dir: str | Path | None = None) -> list[dict[str, Any]]:
+    """Run the trials whose result file is missing as Ray tasks; return every trial's results in order.
+
+    Shared teachers first (one Ray task per seed and data folder), then the trials, longest
+    first; each result file is written as soon as its trial finishes.
+    """
     import ray
 
-    todo = [t for t in trials if not (Path(cache) / t.key / "results.json").exists()]
+    results_dir = Path(results_dir) if results_dir is not None else Path(cache) / "results"
+    todo = [t for t in trials if not _result_file(results_dir, t).exists()]
+    todo = list({t.key: t for t in todo}.values())
     todo.sort(key=lambda t: -RELATIVE_COST.get(t.config["method"], 1.0) * t.config["steps"])
-    log.info("%d trials, %d cached, %d to run", len(trials), len(trials) - len(todo), len(todo))
+    log.info("%d trials, %d with results, %d to run", len(trials), len(trials) - len(todo), len(todo))
+    cache = str(Path(cache).resolve())
     started = False
     if todo and not ray.is_initialized():
         ray.init(address=address, num_cpus=None if address else num_cpus, include_dashboard=False,
                  log_to_driver=False, logging_level=logging.WARNING)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(run_trial)
-        pending = {t.key: remote.remote(t, str(Path(cache).resolve())) for t in todo}
-        fresh = dict(zip(pending, ray.get(list(pending.values())))) if pending else {}
+        if todo:
+            teacher_jobs = {}
+            for t in todo:
+                if t.config["schedule"] == "sequential":
+                    c = t.config
+                    teacher_jobs.setdefault((t.bags, c["seed"], json.dumps(c["teacher"]), c["teacher_steps"], c["batch_size"],
+                                             c["eval_episodes"], c["max_episode_steps"]), (t.bags, c))
+            start = time.time()
+            remote_teachers = ray.remote(num_cpus=1)(train_teachers)
+            ray.get([remote_teachers.remote(b, c, cache) for b, c in teacher_jobs.values()])
+            log.info("shared teachers of %d seed(s) ready in %.0f s", len(teacher_jobs), time.time() - start)
+            remote = ray.remote(num_cpus=1)(run_trial)
+            pending = {remote.remote(t, cache): t for t in todo}
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                trial = pending.pop(done[0])
+                _write_result(results_dir, trial, ray.get(done[0]))
+                log.info("trial %s seed %d done; %d left", trial.label, trial.config["seed"], len(pending))
     finally:
         if started:
             ray.shutdown()
+    fresh = {t.key for t in todo}
+    return [{**json.loads(_result_file(results_dir, t).read_text()), "cached": t.key not in fresh} for t in trials]
+
+
+# --- floors, ceilings and resolved orderings ------------------------------------------
+
+def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int) -> list[dict[str, float]]:
+    """Per task: zero-action and uniform-random returns (the heads' evaluation episodes, reset seeds
+    ``seed*1000 + k``), and the data's mean and best whole-episode return."""
+    from ssrl_core.bag import load_task_folder
+    from ssrl_core.evaluate import episode_returns
+
+    seq, data = load_task_folder(bags)
+    rng = np.random.default_rng(seed)
     out = []
-    for t in trials:
-        out.append(fresh.get(t.key) or {**json.loads((Path(cache) / t.key / "results.json").read_text()), "cached": True})
+    for task, d in zip(seq.tasks, data):
+        act_dim = d.actions.shape[1]
+        whole = int((d.terminated | d.truncated).sum())
+        episodes = d.episode_returns()[:whole] if whole else d.episode_returns()
+        out.append({
+            "zero action": float(np.mean(episode_returns(lambda _o: np.zeros(act_dim), task, eval_episodes, seed * 1000,
+                                                         max_episode_steps))),
+            "uniform random": float(np.mean(episode_returns(lambda _o: rng.uniform(-1, 1, act_dim), task, eval_episodes,
+                                                            seed * 1000, max_episode_steps))),
+            "data, mean episode": float(np.mean(episodes)), "data, best episode": float(np.max(episodes))})
     return out
+
+
+def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int) -> dict[str, list[float]]:
+    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode."""
+    per_seed = [task_floors(bags, seed, eval_episodes, max_episode_steps) for seed in seeds]
+    rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in ("zero action", "uniform random")}
+    rows["data, mean episode"] = [float(np.mean([t["data, mean episode"] for t in per_seed[0]]))]
+    return rows
+
+
+def teacher_row(results: list[dict[str, Any]]) -> list[float]:
+    """Per seed: the mean over tasks of the teachers' own-task returns (the ceiling of distillation)."""
+    n_tasks = len(results[0]["matrix"])
+    per_seed: dict[int, list[float]] = {}
+    for r in results:
+        if r.get("teachers") and len(r["teachers"]) == n_tasks:
+            per_seed[r["config"]["seed"]] = [info["return"] for info in r["teachers"].values()]
+    return [float(np.mean(v)) for _, v in sorted(per_seed.items())]
+
+
+def resolved(a: list[float], b: list[float]) -> float | None:
+    """Welch's t of mean(a) - mean(b) (sample std; a single value counts as exact); None when not computable."""
+    if not a or not b or (len(a) < 2 and len(b) < 2):
+        return None
+    va = np.var(a, ddof=1) / len(a) if len(a) > 1 else 0.0
+    vb = np.var(b, ddof=1) / len(b) if len(b) > 1 else 0.0
+    se = float(np.sqrt(va + vb))
+    diff = float(np.mean(a) - np.mean(b))
+    return float("inf") * np.sign(diff) if se == 0 else diff / se
 
 
 def _mean_std(values: list[float | None]) -> str:
     vals = [v for v in values if v is not None]
     if not vals:
         return "–"
-    return f"{np.mean(vals):.1f} ± {np.std(vals):.1f}" if len(vals) > 1 else f"{vals[0]:.1f}"
+    return f"{np.mean(vals):.1f} ± {np.std(vals, ddof=1):.1f}" if len(vals) > 1 else f"{vals[0]:.1f}"
 
 
-def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str) -> Path:
-    """Markdown and CSV in the paper's shape (PER ↑, BWT ↓, mean ± std over seeds) and the curves PNG."""
+def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
+                floor_rows: dict[str, list[float]] | None = None) -> Path:
+    """Markdown and CSV (PER ↑, BWT ↓, mean ± std over seeds; floors; resolved orderings) and the curves PNG."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict[str, Any]]] = {}
     for t, r in zip(trials, results):
         rows.setdefault(t.label, []).append(r)
     family = results[0]["family"]
+    quality = Path(trials[0].bags).name
     seeds = sorted({t.config["seed"] for t in trials})
-    md = [f"# {TABLES[table]['title']}: {family}, {trials[0].bags}\n\n",
-          f"Scale {trials[0].config['steps']} updates per task; seeds {seeds}; mean ± std over seeds.\n\n",
-          f"| method | {family} PER ↑ | {family} BWT ↓ |\n|---|---:|---:|\n"]
+    per = {label: [r["PER"] for r in rs] for label, rs in rows.items()}
+    bwt = {label: [r["BWT"] for r in rs if r["BWT"] is not None] for label, rs in rows.items()}
+    extra = dict(floor_rows or {})
+    ceiling = teacher_row(results)
+    if ceiling:
+        extra = {"teachers μ_i on their own tasks (ceiling)": ceiling, **extra}
+    everything = {**per, **extra}
+    paper = PAPER.get((table, quality), {})
+    col = PAPER_FAMILIES.index(family) if family in PAPER_FAMILIES else None
+    c = trials[0].config
+    md = [f"# {TABLES[table]['title']}: {family} {quality.upper()}, {trials[0].bags}\n\n",
+          f"Teacher updates {c['teacher_steps']} ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
+          f"buffer {c['buffer_size']}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
+          f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
+          f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test. Floors in italics.\n\n",
+          "| method | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
+          "|---|---:|---:|---|---|---:|---:|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "family", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std"])
-        for label, rs in rows.items():
-            per = [r["PER"] for r in rs]
-            bwt = [r["BWT"] for r in rs]
-            md.append(f"| {label} | {_mean_std(per)} | {_mean_std(bwt)} |\n")
-            b = [v for v in bwt if v is not None]
-            w.writerow([label, family, len(rs), np.mean(per), np.std(per), np.mean(b) if b else "", np.std(b) if b else ""])
+        w.writerow(["method", "family", "quality", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std", "floor"])
+        for label, values in everything.items():
+            is_floor = label in extra
+            above = [o for o, v in everything.items() if o != label and (resolved(values, v) or 0) > 2]
+            below = [o for o, v in bwt.items() if o != label and label in bwt and (resolved(v, bwt[label]) or 0) > 2]
+            p = paper.get(label)
+            pp = f"{p[2 * col]:.1f}" if p and col is not None else ""
+            pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""
+            name_cell = f"*{label}*" if is_floor else label
+            md.append(f"| {name_cell} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
+                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} |\n")
+            b = bwt.get(label, []) if not is_floor else []
+            w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
+                        np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor)])
     (out / f"{name}.md").write_text("".join(md))
     curves = {label: [r["curves"] for r in rs] for label, rs in rows.items()}
     plot_method_curves(curves, out / f"{name}-curves.png", f"{TABLES[table]['title']}, {family}")
@@ -142,10 +322,11 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
 
 
 def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per trial: label, seed, cache key, PER, BWT, training seconds (sum of its phases), whether it came from the cache."""
+    """Per trial: label, seed, key, PER, BWT, training seconds (sum of its phases), machine, whether it was already done."""
     return [{"label": t.label, "seed": t.config["seed"], "key": t.key, "PER": r["PER"], "BWT": r["BWT"],
-             "seconds": round(sum(r["timings"].values()), 1), "cached": r["cached"]}
+             "seconds": round(sum(r["timings"].values()), 1), "host": r.get("host"), "cached": r["cached"]}
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "Trial", "grid", "run_grid", "run_trial", "write_table", "trial_summary"]
+__all__ = ["TABLES", "PAPER", "Trial", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial", "train_teachers",
+           "write_table", "trial_summary"]

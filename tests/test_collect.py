@@ -1,4 +1,4 @@
-"""The SAC collector at smoke scale: both qualities written, medium threshold recorded, resume."""
+"""The SBX SAC collector at smoke scale: the M-R/M slicing contract, the records, resume."""
 
 from __future__ import annotations
 
@@ -8,31 +8,57 @@ import numpy as np
 import pytest
 
 from ssrl_core.bag import iter_transitions, read_info, read_transitions
-from ssrl_core.collect import CollectConfig, bag_path, collect
+from ssrl_core.collect import CollectConfig, bag_path, collect, medium_slice
 from ssrl_core.tasks import TaskSequence
 
 
+def test_medium_rule_reference_threshold_and_floor():
+    evals = [(200, -90.0), (400, -40.0), (600, -10.0), (800, -25.0)]
+    sl = medium_slice(evals, random_return=-100.0, fraction=1 / 3, floor=300)
+    assert sl.reference == -10.0, "the reference is the best evaluation the run reached"
+    assert sl.threshold == pytest.approx(-100.0 + 90.0 / 3)
+    assert (sl.medium_step, sl.medium_return) == (400, -40.0), "the first evaluation at or above the threshold"
+    assert sl.mr_end == 400, "M-R ends where medium is first reached, when that is past the floor"
+    assert medium_slice(evals, -100.0, 1 / 3, floor=700).mr_end == 700, "never fewer transitions than the floor"
+    assert medium_slice(evals, -100.0, 1.0, floor=100).medium_step == 600
+    with pytest.raises(ValueError, match="without evaluations"):
+        medium_slice([], -100.0, 1 / 3, 10)
+
+
 @pytest.mark.slow
-def test_collect_smoke_writes_mr_and_m_and_resumes(tmp_path):
+def test_collect_smoke_slices_one_run_and_resumes(tmp_path):
     cfg = CollectConfig.for_scale("smoke", n_tasks=2)
     records = collect(cfg, tmp_path, jobs=1, only=(1,))
-    assert [r["task"] for r in records] == ["cheetah-vel-1"]
+    rec = records[0]
+    assert rec["task"] == "cheetah-vel-1"
     mr, m = bag_path(tmp_path, "cheetah-vel", "mr", 1), bag_path(tmp_path, "cheetah-vel", "m", 1)
     assert not bag_path(tmp_path, "cheetah-vel", "mr", 0).exists()
     arrays, info = read_transitions(mr)
-    assert len(arrays) == records[0]["sac_steps"] <= cfg.max_steps
-    assert set(arrays.task.tolist()) == {1}
-    # Episodes are whole and follow each other; truncation at the configured horizon.
-    assert arrays.step.max() == cfg.max_episode_steps - 1 and arrays.truncated.sum() == len(arrays) // cfg.max_episode_steps
-    assert np.array_equal(arrays.obs[1:100], arrays.next_obs[:99]), "s' of a step is s of the next"
-    thr = float(info.dataset["medium_threshold"])
-    rnd, exp = float(info.dataset["random_return"]), float(info.dataset["expert_return"])
-    assert thr == pytest.approx(rnd + (exp - rnd) / 3)
-    assert json.loads(info.dataset["task"])["index"] == 1 and info.dataset["quality"] == "mr"
-    assert info.summary["medium_reached"] in ("true", "false")
-    assert len(list(iter_transitions(m))) == cfg.m_transitions and read_info(m).dataset["quality"] == "m"
+    stored = json.loads(info.dataset["collection"])
+    assert stored["evaluations"] == [list(e) for e in rec["evaluations"]]
+    # The medium rule, re-derived from what the file records.
+    evals = [tuple(e) for e in stored["evaluations"]]
+    assert [s for s, _ in evals] == list(range(cfg.eval_interval, cfg.sac_steps + 1, cfg.eval_interval))
+    sl = medium_slice(evals, stored["random_return"], cfg.medium_fraction, cfg.mr_floor)
+    assert (sl.reference, sl.threshold, sl.medium_step) == (stored["reference_return"], stored["medium_threshold"], stored["medium_step"])
+    assert len(arrays) == sl.mr_end == max(sl.medium_step, cfg.mr_floor) >= cfg.mr_floor
+    assert stored["warmup_share_mr"] == cfg.learning_starts / len(arrays) <= 0.1
+    # Uniform-random warm-up first: its actions spread over [-1, 1] with no learnt structure.
+    warm = arrays.actions[: cfg.learning_starts]
+    assert warm.min() < -0.8 and warm.max() > 0.8 and abs(warm.mean()) < 0.2
+    assert set(arrays.task.tolist()) == {1} and arrays.step.max() == cfg.max_episode_steps - 1
+    assert np.allclose(arrays.obs[1:50], arrays.next_obs[:49]), "s' of a step is s of the next"
+    assert read_info(mr).dataset["quality"] == "mr" and info.dataset["collector"] == json.dumps(
+        {k: v for k, v in sorted(json.loads(info.dataset["collector"]).items())}, sort_keys=True)
+    for key in ("random_return", "zero_return", "reference_return", "medium_threshold", "medium_policy_return"):
+        assert np.isfinite(float(info.dataset[key]))
+    assert stored["mr_episodes"]["count"] >= 1 and stored["mr_episodes"]["max"] >= stored["mr_episodes"]["mean"]
+    m_arrays, m_info = read_transitions(m)
+    assert len(m_arrays) == cfg.m_transitions and m_info.dataset["quality"] == "m"
+    assert m_info.dataset["collection"] == info.dataset["collection"]
     seq = TaskSequence.load(tmp_path / "cheetah-vel" / "sequence.json")
     assert seq.tasks[1].params == json.loads(info.dataset["task"])["params"]
+    assert len(list(iter_transitions(m))) == cfg.m_transitions
 
     before = mr.stat().st_mtime_ns
     assert collect(cfg, tmp_path, jobs=1, only=(1,)) == [], "a complete task is not collected again"
@@ -44,7 +70,14 @@ def test_collect_smoke_writes_mr_and_m_and_resumes(tmp_path):
 def test_config_validation():
     with pytest.raises(ValueError, match="unknown scale"):
         CollectConfig.for_scale("huge")
-    with pytest.raises(ValueError, match="max_steps"):
-        CollectConfig.for_scale("smoke", max_steps=0).validate()
+    with pytest.raises(ValueError, match="sac_steps"):
+        CollectConfig.for_scale("smoke", sac_steps=0).validate()
     with pytest.raises(ValueError, match="unknown task family"):
         CollectConfig.for_scale("smoke", family="hopper").validate()
+    with pytest.raises(ValueError, match="10 %"):
+        CollectConfig.for_scale("smoke", learning_starts=100).validate()
+    with pytest.raises(ValueError, match="exceeds the SAC budget"):
+        CollectConfig.for_scale("smoke", mr_floor=1000).validate()
+    assert CollectConfig.for_scale("bench", "ant-dir").sac_steps > CollectConfig.for_scale("bench", "cheetah-vel").sac_steps
+    bench = CollectConfig.for_scale("bench").validate()
+    assert bench.mr_floor >= 30_000 and bench.m_transitions >= 10_000 and bench.learning_starts <= 0.1 * bench.mr_floor

@@ -6,7 +6,9 @@ import csv
 
 import pytest
 
-from ssrl_core.tables import TABLES, grid, run_grid, trial_summary, write_table
+import json
+
+from ssrl_core.tables import TABLES, floors, grid, resolved, run_grid, trial_summary, write_table
 from tests.learner.synthetic import write_task_folder
 
 
@@ -15,21 +17,43 @@ def test_tiny_grid_on_local_ray(tmp_path):
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=3, length=30)
     trials = grid("ablations", str(bags), "smoke", [0, 1], steps=30, eval_interval=30)
     assert len(trials) == 2 * len(TABLES["ablations"]["rows"]) and len({t.key for t in trials}) == len(trials)
-    results = run_grid(trials, str(tmp_path / "cache"), num_cpus=2)
+    results = run_grid(trials, str(tmp_path / "cache"), num_cpus=2, results_dir=tmp_path / "trials")
     assert not any(r["cached"] for r in results)
+    files = sorted((tmp_path / "trials").glob("*.json"))
+    assert {f.stem for f in files} == {t.key for t in trials}, "one result file per trial, named by its key"
+    record = json.loads(files[0].read_text())
+    assert {"matrix", "PER", "BWT", "curves", "timings", "config", "teachers", "data"} <= set(record)
+    # Every method of one seed distilled the same shared teachers.
+    for seed in (0, 1):
+        keys = {json.dumps({k: v["key"] for k, v in r["teachers"].items()}) for r in results if r["config"]["seed"] == seed}
+        assert len(keys) == 1
     summary = trial_summary(trials, results)
     assert [(s["label"], s["seed"]) for s in summary] == [(t.label, t.config["seed"]) for t in trials]
     assert all(s["seconds"] > 0 for s in summary)
-    md = write_table("ablations", trials, results, tmp_path / "tables", "t3")
+    floor_rows = floors(str(bags), [0, 1], 1, 30)
+    assert set(floor_rows) == {"zero action", "uniform random", "data, mean episode"}
+    assert len(floor_rows["zero action"]) == 2 and floor_rows["data, mean episode"] == [30.0]  # reward 1 per step
+    md = write_table("ablations", trials, results, tmp_path / "tables", "t3", floor_rows)
     text = md.read_text()
+    assert "*zero action*" in text and "*teachers μ_i on their own tasks (ceiling)*" in text
     for label, _, _ in TABLES["ablations"]["rows"]:
         assert f"| {label} |" in text
     assert "±" in text and (tmp_path / "tables" / "t3-curves.png").stat().st_size > 0
     rows = list(csv.DictReader(open(tmp_path / "tables" / "t3.csv")))
-    assert [r["method"] for r in rows] == [label for label, _, _ in TABLES["ablations"]["rows"]]
-    assert all(r["seeds"] == "2" for r in rows)
-    # A second run trains nothing: every trial comes from the cache (no Ray start needed).
-    again = run_grid(trials, str(tmp_path / "cache"))
+    labels = [label for label, _, _ in TABLES["ablations"]["rows"]]
+    assert [r["method"] for r in rows if r["floor"] == "0"] == labels
+    assert all(r["seeds"] == "2" for r in rows if r["floor"] == "0")
+    # A second run trains nothing: every trial comes from its result file (no Ray start needed), even without the cache.
+    import shutil
+    shutil.rmtree(tmp_path / "cache")
+    again = run_grid(trials, str(tmp_path / "cache"), results_dir=tmp_path / "trials")
     assert all(r["cached"] for r in again) and [r["PER"] for r in again] == [r["PER"] for r in results]
     with pytest.raises(ValueError, match="unknown table"):
         grid("table-9", str(bags), "smoke", [0])
+
+
+def test_resolved_is_welch_t_of_the_difference():
+    assert resolved([10.0, 11.0, 12.0], [0.0, 1.0, 2.0]) == pytest.approx(10 / ((1 / 3 + 1 / 3) ** 0.5))
+    assert resolved([1.0, 2.0, 3.0], [1.5, 2.5, 2.0]) < 2, "overlapping seeds do not resolve"
+    assert resolved([5.0], [1.0, 2.0, 3.0]) == pytest.approx(3 / (1 / 3) ** 0.5), "a single value counts as exact"
+    assert resolved([5.0], [1.0]) is None

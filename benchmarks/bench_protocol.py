@@ -1,0 +1,78 @@
+"""The bench protocol's teachers against their floors, per task: is there anything to distil?
+
+    .venv/bin/python benchmarks/bench_protocol.py --bags bags/cheetah-vel/mr [--seed 0] [--points 10000,20000,30000]
+
+For every task of the folder: the returns of zero actions, uniform-random actions, the
+data's mean and best episode, and the shared teacher μ_i (TD3+BC, bench settings) after
+each number of updates in ``--points`` (evaluation episodes and reset seeds of the learner).
+The teacher trained to the last point is written to the shared teacher cache, so a table
+run afterwards with that budget reuses it. Writes Markdown and JSON next to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bags", default="bags/cheetah-vel/mr")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--points", default="10000,20000,30000", help="teacher updates at which it is evaluated")
+    parser.add_argument("--cache", default="runs/cache/teachers", help="shared teacher cache (ssrl table's)")
+    parser.add_argument("--out", default="benchmarks/results", help="folder of the Markdown and JSON")
+    args = parser.parse_args()
+    import torch
+
+    from ssrl_core.bag import load_task_folder
+    from ssrl_core.continual import LearnConfig
+    from ssrl_core.evaluate import episode_returns
+    from ssrl_core.networks import Normalizer
+    from ssrl_core.tables import task_floors
+    from ssrl_core.teachers import load_or_train
+
+    torch.set_num_threads(1)
+    points = [int(p) for p in args.points.split(",")]
+    cfg = LearnConfig.for_scale("bench", teacher_steps=points[-1], seed=args.seed)
+    seq, data = load_task_folder(args.bags)
+    floor = task_floors(args.bags, args.seed, cfg.eval_episodes, cfg.max_episode_steps)
+    rows = []
+    for task, d, fl in zip(seq.tasks, data, floor):
+        norm, curve = Normalizer.fit(d.obs), {}
+
+        def on_update(step: int, model) -> None:
+            if step in points:
+                act = lambda o: model.act(torch.from_numpy(norm(o))).numpy()  # noqa: E731
+                curve[step] = float(np.mean(episode_returns(act, task, cfg.eval_episodes, args.seed * 1000,
+                                                            cfg.max_episode_steps)))
+                print(f"{task.name}: teacher after {step} updates {curve[step]:.1f}", flush=True)
+
+        start = time.time()
+        t = load_or_train(args.cache, d, task, cfg.teacher, cfg.teacher_steps, cfg.batch_size, args.seed,
+                          cfg.eval_episodes, cfg.max_episode_steps, on_update=on_update)
+        assert t is not None
+        curve[points[-1]] = t.info["return"]
+        rows.append({"task": task.name, "transitions": len(d), **fl, "teacher": curve, "seconds": round(time.time() - start, 1)})
+    family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
+    name = f"protocol-{family}-{quality}-seed{args.seed}"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{name}.json").write_text(json.dumps({"bags": args.bags, "seed": args.seed, "rows": rows}, indent=1) + "\n")
+    head = " | ".join(f"teacher {p // 1000}k" for p in points)
+    md = [f"| {family} {quality.upper()} task | transitions | zero action | uniform random | data mean | data best | {head} | s |\n",
+          "|---|---:|---:|---:|---:|---:|" + "---:|" * len(points) + "---:|\n"]
+    for r in rows:
+        cells = " | ".join(f"{r['teacher'][p]:.1f}" if p in r["teacher"] else "(cached)" for p in points)
+        md.append(f"| {r['task']} | {r['transitions']} | {r['zero action']:.1f} | {r['uniform random']:.1f} | "
+                  f"{r['data, mean episode']:.1f} | {r['data, best episode']:.1f} | {cells} | {r['seconds']:.0f} |\n")
+    (out / f"{name}.md").write_text("".join(md))
+    print("".join(md))
+
+
+if __name__ == "__main__":
+    main()
