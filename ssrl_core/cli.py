@@ -110,6 +110,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     from ssrl_core.bag import read_transitions
 
     status = 0
+    if args.markdown:
+        print("| file | task | transitions | whole episodes: mean / max | uniform random | zero action | reference | "
+              "threshold | medium at step | medium policy | warm-up |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for path in args.bags:
         try:
             arrays, info = read_transitions(path)
@@ -120,6 +123,17 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         n = len(arrays)
         whole = int((arrays.terminated | arrays.truncated).sum())
         returns = arrays.episode_returns()[:whole] if whole else arrays.episode_returns()
+        rec = info.json("collection")
+        if args.markdown:
+            task = info.json("task", {})
+            cells = [f"{rec[k]:.1f}" for k in ("random_return", "zero_return", "reference_return", "medium_threshold")] \
+                if rec else ["–"] * 4
+            medium = [f"{rec['medium_step']:,}", f"{rec['medium_policy_return']:.1f}"] if rec else ["–", "–"]
+            warm = f"{rec['warmup_share_mr']:.1%}" if rec and info.dataset.get("quality") == "mr" else "–"
+            print(f"| {path} | {info.dataset.get('family', '?')}-{task.get('index', '?')} | {n:,} | "
+                  f"{len(returns)}: {np.mean(returns):.1f} / {np.max(returns):.1f} | {' | '.join(cells)} | "
+                  f"{' | '.join(medium)} | {warm} |")
+            continue
         print(f"{path}: {n} transitions, {len(np.unique(arrays.episode))} episodes, "
               f"{Path(path).stat().st_size / max(n, 1):.0f} B/transition")
         task = info.json("task", {})
@@ -128,7 +142,6 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
             print(f"  task: {info.dataset.get('family', '?')}-{task['index']} {params}, quality {info.dataset.get('quality', '?')}")
         print(f"  episode returns: {len(returns)} whole, mean {np.mean(returns):.1f}, max {np.max(returns):.1f}, "
               f"min {np.min(returns):.1f}")
-        rec = info.json("collection")
         if rec:
             print(f"  returns: uniform random {rec['random_return']:.1f}, zero action {rec['zero_return']:.1f}, "
                   f"reference {rec['reference_return']:.1f} (best SAC evaluation of {rec['sac_steps']} steps)")
@@ -185,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("inspect", help="check dataset files and print their contents")
     p.add_argument("bags", nargs="+", help="MCAP files")
+    p.add_argument("--markdown", action="store_true", help="one Markdown table row per file")
     p.set_defaults(func=_cmd_inspect)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")

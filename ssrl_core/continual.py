@@ -176,6 +176,8 @@ class RunState:
     timings: dict[str, float] = field(default_factory=dict)
     teachers: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Per task name: what the shared teacher's cache records (key, training time, own-task return)."""
+    diagnostics: list[dict[str, Any]] = field(default_factory=list)
+    """At every curve point: old heads' error on their buffers and the trunk's drift (see ``_curve_point``)."""
 
 
 class ReplayBatches:
@@ -265,7 +267,7 @@ class ContinualLearner:
             "progress": {"task": state.task, "phase": state.phase},
             "buffers": {str(k): {"obs": torch.from_numpy(o), "actions": torch.from_numpy(a)} for k, (o, a) in state.buffers.items()},
             "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings,
-                        "teachers": json.dumps(state.teachers)},
+                        "teachers": json.dumps(state.teachers), "diagnostics": json.dumps(state.diagnostics)},
             "method_state": self.method.state() if self.method is not None else {},
         }
 
@@ -285,6 +287,7 @@ class ContinualLearner:
             buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
             matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
             stitching=res["stitching"], timings=res["timings"], teachers=json.loads(res.get("teachers", "{}")),
+            diagnostics=json.loads(res.get("diagnostics", "[]")),
         )
         if self.method is not None:
             self.method.load_state(ck["method_state"])
@@ -440,18 +443,35 @@ class ContinualLearner:
             if bar is not None:
                 bar(1)
             if step % cfg.eval_interval == 0 or step == cfg.steps:
-                self._curve_point(state, offset + step, upto=task)
+                self._curve_point(state, offset + step, upto=task, start=previous)
         method.end_phase1(policy, ctx)
         if joint:
             (self.run_dir / "teachers").mkdir(parents=True, exist_ok=True)
             torch.save(teacher.model.state_dict(), self.run_dir / "teachers" / f"task{task}.pt")
 
-    def _curve_point(self, state: RunState, global_step: int, upto: int) -> None:
-        assert state.policy is not None
+    def _curve_point(self, state: RunState, global_step: int, upto: int, start: MultiHeadPolicy | None = None) -> None:
+        """Fig. 2's points (every learned head's return) and the forgetting diagnostics beside them.
+
+        Diagnostics per old head j with a buffer: the mean squared error of π_j on B_j's
+        targets; and, when ``start`` (π at the start of the task) is given, the relative
+        distance the shared trunk has moved since then, ||θ − θ_start|| / ||θ_start||.
+        """
+        policy = state.policy
+        assert policy is not None
+        point: dict[str, Any] = {"step": global_step}
         for j in range(upto + 1):
-            ret = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
+            ret = float(np.mean(episode_returns(policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
                                                 self.cfg.seed * 1000, self.cfg.max_episode_steps)))
             state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
+            if j in state.buffers and j < upto:
+                obs, targets = state.buffers[j]
+                point[f"buffer_mse_{j}"] = float(np.mean((policy.numpy_head(j)(obs) - targets) ** 2))
+        if start is not None:
+            with torch.no_grad():
+                now = torch.cat([p.flatten() for p in policy.trunk.parameters()])
+                before = torch.cat([p.flatten() for p in start.trunk.parameters()])
+                point["trunk_drift"] = float((now - before).norm() / before.norm())
+        state.diagnostics.append(point)
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
 
     def _phase3(self, state: RunState, task: int) -> None:
@@ -548,6 +568,7 @@ class ContinualLearner:
         results = {"method": self.cfg.method, "family": self.sequence.family, "sequence": self.sequence.to_dict(),
                    "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
                    "stitching": state.stitching, "timings": state.timings, "teachers": state.teachers,
+                   "diagnostics": state.diagnostics,
                    "config": self.cfg.to_dict()}
         (self.run_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n",

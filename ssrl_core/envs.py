@@ -9,6 +9,12 @@ Actions are clipped to the action space before they reach the physics.
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import os
+import re
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -23,9 +29,42 @@ DEFAULT_MAX_EPISODE_STEPS = 1000
 CHEETAH_CTRL_COST = 0.05
 
 
+CHEETAH_TOTAL_MASS = 14.0
+"""Total mass that Gymnasium's half_cheetah.xml sets with the deprecated compiler attribute ``settotalmass``."""
+
+
+@functools.lru_cache(maxsize=1)
+def cheetah_xml() -> str:
+    """Gymnasium's half_cheetah.xml without the deprecated ``settotalmass``, with the same masses.
+
+    The compiler's ``settotalmass`` scales every body's mass and inertia by one factor; the
+    geoms' density (default 1000) scaled by that factor gives the same masses and inertias,
+    since both follow from the geoms. Written once to a temporary folder (never the working
+    directory); MuJoCo then has nothing to warn about.
+    """
+    import mujoco
+
+    src = Path(gym.envs.mujoco.__file__).parent / "assets" / "half_cheetah.xml"
+    text = src.read_text()
+    stripped = re.sub(r'\s*settotalmass="[^"]*"', "", text)
+    unscaled = mujoco.MjModel.from_xml_string(stripped)
+    factor = CHEETAH_TOTAL_MASS / float(unscaled.body_mass.sum())
+    scaled = re.sub(r"(<default>\s*<joint[^>]*/>\s*<geom )", rf'\1density="{1000.0 * factor!r}" ', stripped, count=1)
+    if scaled == stripped:
+        raise RuntimeError(f"{src}: unexpected layout, cannot set the geom density")
+    folder = Path(tempfile.gettempdir()) / f"ssrl-assets-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    out = folder / f"half_cheetah-{hashlib.sha1(scaled.encode()).hexdigest()[:12]}.xml"
+    if not out.exists():
+        tmp = out.with_name(f"{out.name}.{os.getpid()}.part")
+        tmp.write_text(scaled)
+        os.replace(tmp, out)
+    return str(out)
+
+
 def _base_env(family: str) -> gym.Env:
     if family == "cheetah-vel":
-        return HalfCheetahEnv()
+        return HalfCheetahEnv(xml_file=cheetah_xml())
     if family == "ant-dir":
         # 27-dim observation qpos[2:] + qvel; contact cost 5e-4 on clip(cfrc_ext, -1, 1).
         return AntEnv(include_cfrc_ext_in_observation=False)

@@ -154,7 +154,8 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str) -> list[dict[s
 
 
 def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
-    keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "trial_wall_s", "host")
+    keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "diagnostics",
+            "trial_wall_s", "host")
     record = {"key": trial.key, "label": trial.label, "data": folder_hash(trial.bags),
               "bags": f"{Path(trial.bags).parent.name}/{Path(trial.bags).name}", "config": trial.config,
               **{k: results.get(k) for k in keep}}

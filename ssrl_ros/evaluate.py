@@ -32,7 +32,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.evaluate import episode_returns
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
-from ssrl_ros.messages import fields_from_msg
+from ssrl_ros.messages import counter_field, fields_from_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
 from ssrl_ros.runtime import call_service, spin_until
 
@@ -64,9 +64,12 @@ class Evaluator(Node):
         self.recorded = {kv.key: int(kv.value) for kv in msg.values}
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
-        fields = fields_from_msg(msg)
-        if "task" in fields:
-            self.obs_task = int(fields["task"][0])
+        try:
+            task = counter_field(fields_from_msg(msg), "task")
+        except ValueError:
+            return
+        if task is not None:
+            self.obs_task = task
 
     def head_returns(self, task: int, episodes: int, timeout: float) -> list[float]:
         req = ChangeState.Request()

@@ -48,6 +48,24 @@ def fields_from_msg(msg: Float64MultiArray) -> dict[str, np.ndarray]:
     return out
 
 
+def counter_field(fields: dict[str, np.ndarray], name: str) -> int | None:
+    """The one non-negative integer of field ``name`` (task, episode, step), None when absent.
+
+    Raises:
+        ValueError: the field holds no value, several, NaN/inf, a fraction or a negative or
+            out-of-range number.
+    """
+    if name not in fields:
+        return None
+    values = fields[name]
+    if values.size != 1:
+        raise ValueError(f"field {name} must hold one value, holds {values.size}")
+    value = float(values[0])
+    if not np.isfinite(value) or value != int(value) or not 0 <= value < 2**53:
+        raise ValueError(f"field {name} must be a non-negative integer, got {value}")
+    return int(value)
+
+
 def transition_msg(t: Transition) -> Float64MultiArray:
     """A transition in the layout of :mod:`ssrl_core.data`."""
     return to_multiarray(layout_sizes(t.obs.size, t.action.size), pack_transition(t))

@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
-from ssrl_ros.messages import fields_from_msg, record_msg
+from ssrl_ros.messages import counter_field, fields_from_msg, record_msg
 from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
 from ssrl_ros.runtime import declare_parameters, run_node, task_interfaces
 
@@ -112,11 +112,13 @@ class PolicyNode(Node):
                                  f"{self.current.policy.obs_dim}")
             if not np.all(np.isfinite(obs)):
                 raise ValueError("observation holds NaN or inf")
+            obs_task = counter_field(fields, "task")
+            episode, step = counter_field(fields, "episode"), counter_field(fields, "step")
         except ValueError as exc:
             self.skipped += 1
             self.get_logger().warn(f"skipped observation ({self.skipped} so far): {exc}", throttle_duration_sec=2.0)
             return
-        if "task" in fields and int(fields["task"][0]) != self.task:
+        if obs_task is not None and obs_task != self.task:
             return  # the simulator has not followed the switch yet
         action = self.current.heads[self.task](obs)
         if not np.all(np.isfinite(action)):
@@ -124,8 +126,8 @@ class PolicyNode(Node):
             return
         action = np.clip(action, -1.0, 1.0)
         out = [("action", action)]
-        if "episode" in fields and "step" in fields:
-            out += [("episode", fields["episode"]), ("step", fields["step"])]
+        if episode is not None and step is not None:
+            out += [("episode", np.array([episode])), ("step", np.array([step]))]
         self.pub_action.publish(record_msg(out))
 
     # --- task switching ----------------------------------------------------------

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from ssrl_core.sim import Simulator, StaleAction, StepResult
 from ssrl_core.tasks import TaskSequence, sample_sequence
-from ssrl_ros.messages import fields_from_msg, record_msg, transition_msg
+from ssrl_ros.messages import counter_field, fields_from_msg, record_msg, transition_msg
 from ssrl_ros.qos import LATCHED, SENSOR, STREAM
 from ssrl_ros.runtime import declare_parameters, run_node, task_interfaces
 
@@ -91,8 +91,9 @@ class SimNode(Node):
     def _on_action(self, msg: Float64MultiArray) -> None:
         try:
             fields = fields_from_msg(msg)
-            if "episode" in fields and "step" in fields:
-                self.sim.check_current(float(fields["episode"][0]), float(fields["step"][0]))
+            episode, step = counter_field(fields, "episode"), counter_field(fields, "step")
+            if episode is not None and step is not None:
+                self.sim.check_current(episode, step)
             action = self.sim.check_action(fields.get("action", fields.get("data")))
         except StaleAction as exc:
             self.get_logger().debug(f"dropped stale action: {exc}")

@@ -103,3 +103,27 @@ def test_truncation_and_action_clipping():
     assert flags == [False] * 4 + [True]
     _, _, _, _, info = env.step(np.full(6, 5.0))
     assert info["reward_ctrl"] == pytest.approx(-CHEETAH_CTRL_COST * 6.0), "actions are clipped to [-1, 1]"
+
+
+def test_cheetah_model_without_settotalmass_has_the_same_physics():
+    """The deprecated compiler attribute is gone; masses, inertias and a rollout agree to rounding."""
+    import mujoco
+    from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+
+    from ssrl_core.envs import CHEETAH_TOTAL_MASS, cheetah_xml
+
+    assert "settotalmass" not in open(cheetah_xml()).read()
+    ours = TaskEnv("cheetah-vel")
+    original = HalfCheetahEnv()  # Gymnasium's own file, with settotalmass (warns once, here only)
+    assert ours.mj_model.body_mass.sum() == pytest.approx(CHEETAH_TOTAL_MASS, rel=1e-12)
+    assert np.allclose(ours.mj_model.body_mass, original.unwrapped.model.body_mass, rtol=1e-12)
+    assert np.allclose(ours.mj_model.body_inertia, original.unwrapped.model.body_inertia, rtol=1e-10)
+    obs_a, _ = ours.env.reset(seed=3)
+    obs_b, _ = original.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # the dynamics are chaotic: rounding-level (1e-15) differences grow past 1e-9 later
+        a = rng.uniform(-1, 1, 6)
+        obs_a = ours.env.step(a)[0]
+        obs_b = original.step(a)[0]
+    assert np.allclose(obs_a, obs_b, rtol=1e-9, atol=1e-9)
+    assert mujoco.MjModel.from_xml_path(cheetah_xml()).nbody == original.unwrapped.model.nbody

@@ -35,7 +35,9 @@ def _teacher(cache, bags, cfg: LearnConfig, task: int):
 
 def test_replay_targets_are_the_teachers_actions(bags, tmp_path):
     cfg = _cfg("ss-rl-no-mbts")
-    ContinualLearner(bags, tmp_path / "run", cfg, progress=False, teacher_cache=tmp_path / "teachers").run()
+    results = ContinualLearner(bags, tmp_path / "run", cfg, progress=False, teacher_cache=tmp_path / "teachers").run()
+    task1 = [p for p in results["diagnostics"] if p["step"] > cfg.steps]
+    assert task1 and all(p["buffer_mse_0"] >= 0 and p["trunk_drift"] > 0 for p in task1), "forgetting diagnostics of task 1"
     buf = load_checkpoint(tmp_path / "run" / "checkpoints" / "task0-phase3.pt")["buffers"]["0"]
     obs, targets = buf["obs"].numpy(), buf["actions"].numpy()
     teacher, data = _teacher(tmp_path / "teachers", bags, cfg, 0)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
 from lifecycle_msgs.srv import ChangeState
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
@@ -18,7 +19,7 @@ from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.continual import ContinualLearner, LearnConfig
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_ros.messages import transition_from_msg
-from ssrl_ros.qos import LATCHED, STREAM
+from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
 from ssrl_ros.runtime import call_service as call
 from ssrl_ros.runtime import spin_until
 from tests.conftest import node_executable
@@ -144,3 +145,64 @@ def test_closed_loop_evaluation_equals_offline(colcon_install, ros_env, checkpoi
         n = sum(1 for c, _, _ in reader.messages() if c.topic == "/transition")
     assert n >= 2 * 2 * 50
     assert sum(1 for _ in iter_transitions(bag)) == n
+
+
+def _fuzz_messages(rng: np.random.Generator, fields: list[tuple[str, int]], n: int) -> list[Float64MultiArray]:
+    """Messages of random layouts, lengths and values around a valid record of ``fields``."""
+    from std_msgs.msg import MultiArrayDimension
+
+    specials = [float("nan"), float("inf"), -float("inf"), -1.0, 0.5, 1e300, 2.0**60, 0.0, 3.0]
+    out = []
+    for _ in range(n):
+        dims, data = [], []
+        for label, size in fields:
+            kind = rng.integers(5)
+            if kind == 0:
+                size = 0  # an empty field
+            elif kind == 1:
+                size = int(rng.integers(0, 40))  # a wrong length
+            values = list(rng.normal(size=size) * 10 ** rng.integers(0, 6))
+            if size and rng.random() < 0.6:
+                values[int(rng.integers(size))] = float(rng.choice(specials))
+            dims.append(MultiArrayDimension(label=label if rng.random() > 0.1 else "junk", size=size, stride=size))
+            data += values
+        msg = Float64MultiArray()
+        msg.layout.dim = dims if rng.random() > 0.05 else []
+        if rng.random() < 0.1:
+            data = data[: int(rng.integers(0, len(data) + 1))]  # a layout that does not add up
+        msg.data = [float(x) for x in data]
+        out.append(msg)
+    return out
+
+
+def test_nodes_survive_fuzzed_observations_and_actions(colcon_install, ros_env, client, checkpoints):
+    """Random layouts, lengths and values (NaN, inf, empty, fractional counters) never stop either node."""
+    good, _, _ = checkpoints
+    procs = {"sim": start_node(colcon_install, ros_env, "sim_node", "serve_switch_task:=false", "max_episode_steps:=30",
+                               "n_tasks:=2")}
+    try:
+        transitions = []
+        client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(m), STREAM)
+        bad_obs = client.create_publisher(Float64MultiArray, "observation", LATCHED_QUEUE)
+        bad_act = client.create_publisher(Float64MultiArray, "action", STREAM)
+        procs["policy"] = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}")
+        spin_until(client, lambda: len(transitions) >= 20, 60.0, "the closed loop to run")
+        spin_until(client, lambda: client.count_subscribers("/observation") >= 1 and client.count_subscribers("/action") >= 1,
+                   20.0, "both nodes to subscribe")
+        rng = np.random.default_rng(0)
+        obs_msgs = _fuzz_messages(rng, [("obs", 17), ("task", 1), ("episode", 1), ("step", 1)], 300)
+        act_msgs = _fuzz_messages(rng, [("action", 6), ("episode", 1), ("step", 1)], 300)
+        for k, (o, a) in enumerate(zip(obs_msgs, act_msgs)):
+            bad_obs.publish(o)
+            bad_act.publish(a)
+            if k % 10 == 9:  # let the queues drain now and then (observation history 10 on the subscriber)
+                rclpy.spin_once(client, timeout_sec=0.05)
+        n = len(transitions)
+        spin_until(client, lambda: len(transitions) > n + 60, 40.0, "the loop to keep running after the fuzzing")
+        assert all(p.poll() is None for p in procs.values()), "a node died"
+    finally:
+        outs = {name: stop(p) for name, p in procs.items()}
+    failed = {name: (p.returncode, outs[name][-3000:]) for name, p in procs.items() if p.returncode != 0}
+    assert not failed, failed
+    assert "skipped observation" in outs["policy"] and "rejected action" in outs["sim"]
+    assert "Traceback" not in outs["policy"] + outs["sim"]
