@@ -34,15 +34,25 @@ def main() -> None:
     from ssrl_core.evaluate import episode_returns
     from ssrl_core.networks import Normalizer
     from ssrl_core.tables import task_floors
-    from ssrl_core.teachers import load_or_train
+    from ssrl_core.teachers import load_or_train, teacher_key
 
     torch.set_num_threads(1)
     points = [int(p) for p in args.points.split(",")]
     cfg = LearnConfig.for_scale("bench", teacher_steps=points[-1], seed=args.seed)
     seq, data = load_task_folder(args.bags)
     floor = task_floors(args.bags, args.seed, cfg.eval_episodes, cfg.max_episode_steps)
+    family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
+    name = f"protocol-{family}-{quality}-seed{args.seed}"
+    out = Path(args.out)
+    earlier = {}  # rows of an earlier run with the same teacher (by cache key) keep their learning curve
+    if (out / f"{name}.json").exists():
+        earlier = {r["key"]: r for r in json.loads((out / f"{name}.json").read_text())["rows"]}
     rows = []
     for task, d, fl in zip(seq.tasks, data, floor):
+        key = teacher_key(d, cfg.teacher, cfg.teacher_steps, cfg.batch_size, args.seed, task.index)
+        if key in earlier and all(str(p) in earlier[key]["teacher"] for p in points):
+            rows.append({**earlier[key], **fl})
+            continue
         norm, curve = Normalizer.fit(d.obs), {}
 
         def on_update(step: int, model) -> None:
@@ -57,17 +67,15 @@ def main() -> None:
                           cfg.eval_episodes, cfg.max_episode_steps, on_update=on_update)
         assert t is not None
         curve[points[-1]] = t.info["return"]
-        rows.append({"task": task.name, "transitions": len(d), **fl, "teacher": curve, "seconds": round(time.time() - start, 1)})
-    family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
-    name = f"protocol-{family}-{quality}-seed{args.seed}"
-    out = Path(args.out)
+        rows.append({"task": task.name, "key": key, "transitions": len(d), **fl,
+                     "teacher": {str(p): v for p, v in curve.items()}, "seconds": round(time.time() - start, 1)})
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.json").write_text(json.dumps({"bags": args.bags, "seed": args.seed, "rows": rows}, indent=1) + "\n")
     head = " | ".join(f"teacher {p // 1000}k" for p in points)
     md = [f"| {family} {quality.upper()} task | transitions | zero action | uniform random | data mean | data best | {head} | s |\n",
           "|---|---:|---:|---:|---:|---:|" + "---:|" * len(points) + "---:|\n"]
     for r in rows:
-        cells = " | ".join(f"{r['teacher'][p]:.1f}" if p in r["teacher"] else "(cached)" for p in points)
+        cells = " | ".join(f"{r['teacher'][str(p)]:.1f}" if str(p) in r["teacher"] else "(cached)" for p in points)
         md.append(f"| {r['task']} | {r['transitions']} | {r['zero action']:.1f} | {r['uniform random']:.1f} | "
                   f"{r['data, mean episode']:.1f} | {r['data, best episode']:.1f} | {cells} | {r['seconds']:.0f} |\n")
     (out / f"{name}.md").write_text("".join(md))

@@ -87,7 +87,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ssrl_core.checkpoint import load_checkpoint
-    from ssrl_core.evaluate import episode_returns
+    from ssrl_core.evaluate import episode_returns, returns_table
     from ssrl_core.policy import MultiHeadPolicy
     from ssrl_core.tasks import TaskSequence
 
@@ -96,11 +96,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
     seed = args.seed if args.seed is not None else int(ck["config"]["seed"]) * 1000
     horizon = args.max_episode_steps or int(ck["config"]["max_episode_steps"])
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     out = {}
     for task in policy.tasks:
         returns = episode_returns(policy.numpy_head(task), seq.find(task), args.episodes, seed, horizon)
         out[seq.find(task).name] = {"returns": returns, "mean": sum(returns) / len(returns)}
-    print(json.dumps(out, indent=2))
+    print(json.dumps(out, indent=2) if args.json else returns_table(out))
     return 0
 
 
@@ -195,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=5, help="episodes per head")
     p.add_argument("--seed", type=int, default=None, help="reset seed (default: the learner's evaluation seed)")
     p.add_argument("--max-episode-steps", type=int, default=None, help="horizon (default: the checkpoint's)")
+    p.add_argument("--json", action="store_true", help="print JSON (task name -> returns) instead of a table")
     p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("inspect", help="check dataset files and print their contents")
     p.add_argument("bags", nargs="+", help="MCAP files")

@@ -28,3 +28,23 @@ def episode_returns(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, epi
         out.append(total)
     env.close()
     return out
+
+
+def returns_table(results: dict[str, dict]) -> str:
+    """The one printed shape of an evaluation: a Markdown row per head (``ssrl evaluate``, ROS ``evaluate``).
+
+    ``results`` maps a task name to ``{"returns": [...], "mean": m}`` and, when the closed
+    loop was compared with the in-process evaluator, ``"offline_returns"``.
+    """
+    offline = any("offline_returns" in r for r in results.values())
+    head = "| head | episodes | mean | min | max |" + (" offline mean | equal |" if offline else "")
+    lines = [head, "|---|---:|---:|---:|---:|" + ("---:|---|" if offline else "")]
+    for name, r in results.items():
+        x = r["returns"]
+        line = f"| {name} | {len(x)} | {r['mean']:.1f} | {min(x):.1f} | {max(x):.1f} |"
+        if offline:
+            off = r.get("offline_returns", [])
+            same = len(off) == len(x) and all(abs(a - b) <= 1e-9 * max(1.0, abs(b)) for a, b in zip(x, off))
+            line += f" {np.mean(off):.1f} | {'yes' if same else 'NO'} |" if off else " – | – |"
+        lines.append(line)
+    return "\n".join(lines)

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from ssrl_core.checkpoint import load_checkpoint
-from ssrl_core.evaluate import episode_returns
+from ssrl_core.evaluate import episode_returns, returns_table
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import counter_field, fields_from_msg
@@ -88,11 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ssrl_ros evaluate``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", required=True, help="learner checkpoint file")
-    parser.add_argument("--episodes", type=int, default=2, help="episodes per head")
+    parser.add_argument("--episodes", type=int, default=5, help="episodes per head (as ssrl evaluate)")
     parser.add_argument("--seed", type=int, default=None, help="reset seed (default: the learner's evaluation seed)")
     parser.add_argument("--max-episode-steps", type=int, default=None, help="horizon (default: the checkpoint's)")
     parser.add_argument("--record", default="", help="record the closed loop to this MCAP file")
     parser.add_argument("--compare-offline", action="store_true", help="also run the in-process evaluator")
+    parser.add_argument("--json", action="store_true", help="print JSON (task name -> returns) instead of a table")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds allowed per head")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -130,13 +131,12 @@ def main(argv: list[str] | None = None) -> int:
         for task in policy.tasks:
             t = time.time()
             ros = node.head_returns(task, args.episodes, args.timeout)
-            row = {"task": sequence.find(task).name, "ros_returns": ros, "ros_mean": sum(ros) / len(ros),
-                   "ros_s": round(time.time() - t, 2)}
+            row = {"returns": ros, "mean": sum(ros) / len(ros), "seconds": round(time.time() - t, 2)}
             if args.compare_offline:
                 t = time.time()
                 off = episode_returns(policy.numpy_head(task), sequence.find(task), args.episodes, seed, horizon)
-                row.update(offline_returns=off, offline_mean=sum(off) / len(off), offline_s=round(time.time() - t, 2))
-            results[str(task)] = row
+                row.update(offline_returns=off, offline_mean=sum(off) / len(off), offline_seconds=round(time.time() - t, 2))
+            results[sequence.find(task).name] = row
         if args.record:
             seen = node.transitions
             spin_until(node, lambda: node.recorded.get("/transition", 0) >= seen, 60.0, "recorder_node to write the run")
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 p.kill()
         tmp.cleanup()
-    print(json.dumps(results, indent=2))
+    print(json.dumps(results, indent=2) if args.json else returns_table(results))
     return status
 
 

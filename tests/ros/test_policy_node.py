@@ -134,13 +134,16 @@ def test_closed_loop_evaluation_equals_offline(colcon_install, ros_env, checkpoi
     good, _, _ = checkpoints
     bag = tmp_path / "eval.mcap"
     out = subprocess.run([str(node_executable(colcon_install, "evaluate")), "--checkpoint", str(good), "--episodes", "2",
-                          "--compare-offline", "--record", str(bag)],
+                          "--compare-offline", "--record", str(bag), "--json"],
                          env=ros_env, capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stdout + out.stderr
     results = json.loads(out.stdout[out.stdout.index("{"):])
-    assert sorted(results) == ["0", "1"]
+    assert sorted(results) == ["cheetah-vel-0", "cheetah-vel-1"], "heads keyed by task name, as ssrl evaluate"
     for row in results.values():
-        np.testing.assert_allclose(row["ros_returns"], row["offline_returns"], rtol=1e-9)
+        np.testing.assert_allclose(row["returns"], row["offline_returns"], rtol=1e-9)
+    table = subprocess.run([str(node_executable(colcon_install, "evaluate")), "--checkpoint", str(good), "--episodes", "1",
+                            "--compare-offline"], env=ros_env, capture_output=True, text=True, timeout=240)
+    assert table.returncode == 0 and "| cheetah-vel-1 | 1 |" in table.stdout and "| yes |" in table.stdout
     with AnyReader([bag]) as reader:
         n = sum(1 for c, _, _ in reader.messages() if c.topic == "/transition")
     assert n >= 2 * 2 * 50

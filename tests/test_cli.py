@@ -1,0 +1,23 @@
+"""The ``ssrl`` command line: evaluation output shapes, refusals with one clear line."""
+
+from __future__ import annotations
+
+import json
+
+from ssrl_core.cli import main
+from ssrl_core.continual import ContinualLearner, LearnConfig
+from tests.learner.synthetic import write_task_folder
+
+
+def test_evaluate_prints_a_table_or_json_keyed_by_task_name(tmp_path, capsys):
+    bags = write_task_folder(tmp_path / "bags", episodes=2, length=30)
+    ContinualLearner(bags, tmp_path / "run", LearnConfig.for_scale("smoke", method="finetune", steps=30), progress=False).run()
+    ck = str(tmp_path / "run" / "checkpoints" / "latest.pt")
+    assert main(["evaluate", "--checkpoint", ck, "--episodes", "2", "--max-episode-steps", "20"]) == 0
+    table = capsys.readouterr().out
+    assert "| head | episodes | mean | min | max |" in table and "| cheetah-vel-1 | 2 |" in table
+    assert main(["evaluate", "--checkpoint", ck, "--episodes", "2", "--max-episode-steps", "20", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert sorted(out) == ["cheetah-vel-0", "cheetah-vel-1"] and len(out["cheetah-vel-0"]["returns"]) == 2
+    assert main(["evaluate", "--checkpoint", ck, "--episodes", "0"]) == 2
+    assert "--episodes must be >= 1" in capsys.readouterr().err
