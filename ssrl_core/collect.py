@@ -211,6 +211,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
     from sbx import SAC
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     seed = cfg.seed * 1000 + task.index
     start = time.time()
@@ -239,6 +240,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
             return True
 
     model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps, verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder left in the temp directory
     model.learn(total_timesteps=cfg.sac_steps, callback=_Evaluate())
     sac_wall = time.time() - start
     sl = medium_slice(evals, random_return, cfg.medium_fraction, cfg.mr_floor)

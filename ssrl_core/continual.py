@@ -30,7 +30,7 @@ from ssrl_core.baselines import BaselineConfig, TaskContext, make_method
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.data import TransitionArrays
 from ssrl_core.dynamics import DynamicsConfig
-from ssrl_core.evaluate import episode_returns
+from ssrl_core.evaluate import episode_returns, task_floors
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.policy import MultiHeadPolicy
@@ -250,6 +250,7 @@ class ContinualLearner:
         self.trajectories = [split_trajectories(d, cfg.segment_length) for d in self.data]
         self.method = make_method(cfg, self.obs_dim, self.act_dim) if cfg.method != "multitask" else None
         self.stopped = False
+        self._last_curve = ""
 
     # --- checkpoints -------------------------------------------------------------
     def _save(self, state: RunState) -> Path:
@@ -332,18 +333,20 @@ class ContinualLearner:
     def _phase(self, state: RunState, task: int, phase: int) -> None:
         name = {1: "policy training", 2: "task models", 3: "memory, evaluation"}[phase]
         self.on_event("phase_start", {"task": task, "phase": phase, "name": name})
+        log.info("task %d/%d (%s), phase %d: %s", task + 1, len(self.sequence), self.sequence[task].name, phase, name)
         start = time.time()
         set_seed(_phase_seed(self.cfg.seed, task, phase))
         if phase == 1:
             self._phase1(state, task)
         elif phase == 2:
-            stats = self.method.train_models(self._context(state, task, phase, progress=self._bar(self._model_budget(), f"task {task} models")))
+            stats = self.method.train_models(self._context(state, task, phase, progress=self._bar(self._model_budget(), f"task {task + 1} phase 2 (models)")))
             if stats:
                 state.stitching.setdefault(self.sequence[task].name, {}).update(stats)
         else:
             self._phase3(state, task)
         state.timings[f"task{task}_phase{phase}_s"] = round(time.time() - start, 2)
         self.on_event("phase_end", {"task": task, "phase": phase, "name": name, "seconds": state.timings[f"task{task}_phase{phase}_s"]})
+        log.info("task %d phase %d done in %.0f s", task + 1, phase, state.timings[f"task{task}_phase{phase}_s"])
 
     def _model_budget(self) -> int:
         m, b = self.cfg.mbts, self.cfg.baselines
@@ -356,8 +359,18 @@ class ContinualLearner:
             return None
         from tqdm import tqdm
 
-        bar = tqdm(total=total, desc=desc, leave=False, mininterval=1.0)
-        return bar.update
+        bar = tqdm(total=total, desc=desc, leave=True, mininterval=1.0, unit="upd", dynamic_ncols=True)
+        shown = [""]
+
+        def update(n: int) -> None:
+            if self._last_curve != shown[0]:  # the last learning-curve evaluation, beside the rate and time left
+                shown[0] = self._last_curve
+                bar.set_postfix_str(f"last eval: {shown[0]}", refresh=False)
+            bar.update(n)
+            if bar.n >= bar.total:
+                bar.close()
+
+        return update
 
     def _tensors(self, task: int, norm: Normalizer):
         d: TransitionArrays = self.data[task]
@@ -381,7 +394,7 @@ class ContinualLearner:
             model = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
             model.load_state_dict(torch.load(self.run_dir / "teachers" / f"task{task}.pt", weights_only=True))
             return Teacher(model, Normalizer.fit(self.data[task].obs), {})
-        bar = self._bar(cfg.teacher_steps, f"task {task} teacher") if progress else None
+        bar = self._bar(cfg.teacher_steps, f"task {task + 1} teacher μ") if progress else None
         return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg.teacher, cfg.teacher_steps,
                              cfg.batch_size, cfg.seed, cfg.eval_episodes, cfg.max_episode_steps, bar, self.should_stop)
 
@@ -413,7 +426,7 @@ class ContinualLearner:
         lam = cfg.lambda_r if method.rehearsal else 0.0
         replay = ReplayBatches(state.buffers, policy, task) if lam > 0 else None
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, task, 1))
-        bar = self._bar(cfg.steps, f"task {task} phase 1")
+        bar = self._bar(cfg.steps, f"task {task + 1} phase 1 (distil π)")
         offset = task * cfg.steps
 
         def update(train_teacher: bool) -> None:
@@ -473,6 +486,8 @@ class ContinualLearner:
                 point["trunk_drift"] = float((now - before).norm() / before.norm())
         state.diagnostics.append(point)
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
+        self._last_curve = ", ".join(f"{self.sequence[j].name} {state.curves[self.sequence[j].name][-1][1]:.0f}"
+                                     for j in range(upto + 1))
 
     def _phase3(self, state: RunState, task: int) -> None:
         """Algorithm 1, Phase 3: the method's memory of the task (SS-RL: stitch, select B_i), then evaluation."""
@@ -501,6 +516,8 @@ class ContinualLearner:
             state.matrix.append([None] * len(self.sequence))
         state.matrix[task] = row
         self.on_event("evaluation", {"task": task, "row": row})
+        log.info("evaluation after task %d: %s", task + 1,
+                 ", ".join(f"{self.sequence[j].name} {v:.1f}" for j, v in enumerate(row) if v is not None))
 
     def _multitask(self, state: RunState) -> None:
         """Upper bound: every head of π distilled together from all tasks' teachers on all data.
@@ -565,14 +582,22 @@ class ContinualLearner:
         per, bwt = per_bwt(state.matrix)
         if self.cfg.method == "multitask":
             bwt = None
+        floor = task_floors(list(self.sequence.tasks), self.data, self.cfg.seed, self.cfg.eval_episodes,
+                            self.cfg.max_episode_steps)
+        floors = {k: float(np.mean([f[k] for f in floor])) for k in floor[0]}
+        if len(state.teachers) == len(self.sequence):
+            floors["teachers on their own tasks"] = float(np.mean([t["return"] for t in state.teachers.values()]))
         results = {"method": self.cfg.method, "family": self.sequence.family, "sequence": self.sequence.to_dict(),
+                   "floors": floors, "task_floors": floor,
                    "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
                    "stitching": state.stitching, "timings": state.timings, "teachers": state.teachers,
                    "diagnostics": state.diagnostics,
                    "config": self.cfg.to_dict()}
         (self.run_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-        md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n",
-              f"PER = {per:.1f}, BWT = {'–' if bwt is None else f'{bwt:.1f}'}\n",
+        beside = ", ".join(f"{k} {v:.1f}" for k, v in floors.items())
+        md = [f"# {self.cfg.method} on {self.sequence.family} ({self.bags})\n\n",
+              f"**PER {per:.1f}**, BWT {'–' if bwt is None else f'{bwt:.1f}'}; beside it, as the same mean over "
+              f"tasks: {beside}.\n\n",
               "a[i][j]: mean return on task j after training through task i\n", matrix_markdown(state.matrix, names)]
         if any("events" in v for v in state.stitching.values()):
             md.append("\n| task | stitching events | trajectories replaced | mean return D | mean return D̂ |\n|---|---:|---:|---:|---:|\n")

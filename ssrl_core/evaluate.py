@@ -48,3 +48,21 @@ def returns_table(results: dict[str, dict]) -> str:
             line += f" {np.mean(off):.1f} | {'yes' if same else 'NO'} |" if off else " – | – |"
         lines.append(line)
     return "\n".join(lines)
+
+
+def task_floors(tasks: list[TaskSpec], data: list, seed: int, episodes: int, max_episode_steps: int) -> list[dict[str, float]]:
+    """Per task: zero-action and uniform-random returns over the learner's evaluation episodes
+    (reset seeds ``seed*1000 + k``), and the mean and best whole-episode return of its data."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for task, d in zip(tasks, data):
+        act_dim = d.actions.shape[1]
+        whole = int((d.terminated | d.truncated).sum())
+        returns = d.episode_returns()[:whole] if whole else d.episode_returns()
+        out.append({
+            "zero action": float(np.mean(episode_returns(lambda _o: np.zeros(act_dim), task, episodes, seed * 1000,
+                                                         max_episode_steps))),
+            "uniform random": float(np.mean(episode_returns(lambda _o: rng.uniform(-1, 1, act_dim), task, episodes,
+                                                            seed * 1000, max_episode_steps))),
+            "data, mean episode": float(np.mean(returns)), "data, best episode": float(np.max(returns))})
+    return out

@@ -215,25 +215,12 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
 # --- floors, ceilings and resolved orderings ------------------------------------------
 
 def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int) -> list[dict[str, float]]:
-    """Per task: zero-action and uniform-random returns (the heads' evaluation episodes, reset seeds
-    ``seed*1000 + k``), and the data's mean and best whole-episode return."""
+    """:func:`ssrl_core.evaluate.task_floors` of a data folder."""
     from ssrl_core.bag import load_task_folder
-    from ssrl_core.evaluate import episode_returns
+    from ssrl_core.evaluate import task_floors as floors_of
 
     seq, data = load_task_folder(bags)
-    rng = np.random.default_rng(seed)
-    out = []
-    for task, d in zip(seq.tasks, data):
-        act_dim = d.actions.shape[1]
-        whole = int((d.terminated | d.truncated).sum())
-        episodes = d.episode_returns()[:whole] if whole else d.episode_returns()
-        out.append({
-            "zero action": float(np.mean(episode_returns(lambda _o: np.zeros(act_dim), task, eval_episodes, seed * 1000,
-                                                         max_episode_steps))),
-            "uniform random": float(np.mean(episode_returns(lambda _o: rng.uniform(-1, 1, act_dim), task, eval_episodes,
-                                                            seed * 1000, max_episode_steps))),
-            "data, mean episode": float(np.mean(episodes)), "data, best episode": float(np.max(episodes))})
-    return out
+    return floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
 
 
 def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int) -> dict[str, list[float]]:

@@ -26,9 +26,14 @@ def test_medium_rule_reference_threshold_and_floor():
 
 
 @pytest.mark.slow
-def test_collect_smoke_slices_one_run_and_resumes(tmp_path):
+def test_collect_smoke_slices_one_run_and_resumes(tmp_path, monkeypatch):
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", None)  # re-read TMPDIR
     cfg = CollectConfig.for_scale("smoke", n_tasks=2)
     records = collect(cfg, tmp_path, jobs=1, only=(1,))
+    assert not list((tmp_path / "tmp").glob("SB3-*")), "no logger folders left in the temp directory"
     rec = records[0]
     assert rec["task"] == "cheetah-vel-1"
     mr, m = bag_path(tmp_path, "cheetah-vel", "mr", 1), bag_path(tmp_path, "cheetah-vel", "m", 1)
