@@ -24,6 +24,7 @@ from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
+from zstandard import ZstdError
 
 from ssrl_core.data import Transition, TransitionArrays, layout_sizes, pack_transition, unpack_transition
 from ssrl_core.msgdefs import msgdef
@@ -217,6 +218,9 @@ class _Scan:
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+READ_ERRORS = (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError, TypeError, AttributeError,
+               UnicodeDecodeError, OverflowError, MemoryError, ZstdError)
+"""What a damaged file can make the MCAP, zstd and CDR decoders raise; each becomes a :class:`BagError`."""
 
 
 def _diagnose(path: Path, exc: Exception) -> str:
@@ -277,7 +281,7 @@ def _transitions(path: Path, topic: str, scan: _Scan) -> Iterator[Transition]:
                 yield t
     except BagError:
         raise
-    except (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError) as exc:
+    except READ_ERRORS as exc:
         raise BagError(path, _diagnose(path, exc), recovered) from None
     if not scan.footer_seen or not scan.info.summary:
         raise BagError(path, "truncated file: the closing summary record is missing", recovered)
@@ -294,7 +298,7 @@ def read_info(path: str | Path) -> BagInfo:
         with open(path, "rb") as stream:
             for _ in scan.messages(stream, topic="\0none"):
                 pass
-    except (McapError, ValueError, struct.error, EOFError, OSError, IndexError, KeyError) as exc:
+    except READ_ERRORS as exc:
         raise BagError(path, _diagnose(path, exc), []) from None
     return scan.info
 

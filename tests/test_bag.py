@@ -137,3 +137,32 @@ def test_unfinished_writer_leaves_no_dataset(tmp_path):
     w.abort()
     assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "x.mcap.part").exists()
     assert read_info(_write(tmp_path / "y.mcap", _transitions(1, 2), quality="m")).dataset["quality"] == "m"
+
+
+def test_every_corruption_is_a_bag_error_naming_the_file(tmp_path):
+    """Seeded byte corruptions and cuts of a real file: the reader succeeds or raises BagError, nothing else."""
+    from tests.learner.synthetic import write_task_folder
+    from ssrl_core.bag import BagError, read_info
+
+    good = write_task_folder(tmp_path / "bags", n_tasks=1, episodes=4, length=50) / "task-0.mcap"
+    data = good.read_bytes()
+    rng = np.random.default_rng(0)
+    outcomes = {"read": 0, "BagError": 0}
+    for k in range(300):
+        damaged = bytearray(data)
+        if k % 5 == 4:
+            damaged = damaged[: int(rng.integers(0, len(data)))]
+        else:
+            for _ in range(int(rng.integers(1, 9))):
+                damaged[int(rng.integers(len(damaged)))] = int(rng.integers(256))
+        path = tmp_path / f"damaged-{k}.mcap"
+        path.write_bytes(bytes(damaged))
+        for read in (lambda p: list(iter_transitions(p)), read_info):
+            try:
+                read(path)
+                outcomes["read"] += 1
+            except BagError as exc:
+                assert str(path) in str(exc)
+                outcomes["BagError"] += 1
+        path.unlink()
+    assert outcomes["BagError"] > 100, outcomes
