@@ -330,7 +330,13 @@ def load_task_folder(folder: str | Path) -> tuple[TaskSequence, list[TransitionA
     task order. Raises ValueError when files are missing or disagree on the sequence.
     """
     folder = Path(folder)
-    files = sorted(folder.glob("task-*.mcap"), key=lambda p: int(p.stem.split("-")[1]))
+    if not folder.is_dir():
+        raise ValueError(f"{folder}: no such data folder")
+    found = list(folder.glob("task-*.mcap"))
+    bad = [p.name for p in found if not p.stem.split("-", 1)[1].isdigit()]
+    if bad:
+        raise ValueError(f"{folder}: file names must be task-<i>.mcap with an integer i; found {', '.join(sorted(bad))}")
+    files = sorted(found, key=lambda p: int(p.stem.split("-")[1]))
     if not files:
         raise ValueError(f"{folder} holds no task-<i>.mcap files")
     sequences, data = [], []

@@ -108,6 +108,10 @@ class LearnConfig:
                      "eval_interval", "max_episode_steps", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not np.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {value}")
         if self.lambda_r < 0:
             raise ValueError(f"lambda_r must be >= 0, got {self.lambda_r}")
         if self.schedule not in ("sequential", "joint"):

@@ -21,3 +21,14 @@ def test_evaluate_prints_a_table_or_json_keyed_by_task_name(tmp_path, capsys):
     assert sorted(out) == ["cheetah-vel-0", "cheetah-vel-1"] and len(out["cheetah-vel-0"]["returns"]) == 2
     assert main(["evaluate", "--checkpoint", ck, "--episodes", "0"]) == 2
     assert "--episodes must be >= 1" in capsys.readouterr().err
+
+
+def test_bad_settings_and_folders_get_one_line(tmp_path, capsys):
+    bags = write_task_folder(tmp_path / "bags", n_tasks=1, episodes=1, length=10)
+    assert main(["learn", "--bags", str(bags), "--scale", "smoke", "--lambda-r", "nan", "--out", str(tmp_path / "r")]) == 2
+    assert "lambda_r must be a finite number" in capsys.readouterr().err
+    (bags / "task-abc.mcap").write_bytes(b"")
+    assert main(["learn", "--bags", str(bags), "--scale", "smoke", "--out", str(tmp_path / "r")]) == 2
+    assert "task-abc.mcap" in capsys.readouterr().err
+    assert main(["learn", "--bags", str(tmp_path / "nowhere"), "--scale", "smoke"]) == 2
+    assert "no such data folder" in capsys.readouterr().err
