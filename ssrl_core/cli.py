@@ -68,6 +68,13 @@ def _cmd_table(args: argparse.Namespace) -> int:
     overrides = {"steps": args.steps} if args.steps else {}
     tables = args.table.split(",")
     grids = {t: grid(t, args.bags, args.scale, seeds, **overrides) for t in tables}
+    if args.rows:
+        wanted = [r.strip() for r in args.rows.split(",")]
+        known = {trial.label for trials in grids.values() for trial in trials}
+        if set(wanted) - known:
+            raise ValueError(f"unknown rows {sorted(set(wanted) - known)}; the tables have {sorted(known)}")
+        grids = {t: [trial for trial in trials if trial.label in wanted] for t, trials in grids.items()}
+        grids = {t: trials for t, trials in grids.items() if trials}
     everything = list({trial.key: trial for trials in grids.values() for trial in trials}.values())
     start = time.time()
     results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
@@ -185,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset of every trial")
     p.add_argument("--seeds", default="0", help="comma-separated seeds")
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
+    p.add_argument("--rows", default="", help="comma-separated row labels to run (default: every row), e.g. 'SS-RL,Finetune'")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--cache", default="runs/cache", help="run directories and shared teachers (checkpoints stay here)")
