@@ -26,6 +26,7 @@ def main() -> None:
     parser.add_argument("--points", default="10000,20000,30000", help="teacher updates at which it is evaluated")
     parser.add_argument("--cache", default="runs/cache/teachers", help="shared teacher cache (ssrl table's)")
     parser.add_argument("--out", default="benchmarks/results", help="folder of the Markdown and JSON")
+    parser.add_argument("--tasks", default="", help="comma-separated task indices to train (default: all); others come from the JSON")
     args = parser.parse_args()
     import torch
 
@@ -48,10 +49,14 @@ def main() -> None:
     if (out / f"{name}.json").exists():
         earlier = {r["key"]: r for r in json.loads((out / f"{name}.json").read_text())["rows"]}
     rows = []
+    keys = set()
     for task, d, fl in zip(seq.tasks, data, floor):
         key = teacher_key(d, cfg.teacher, cfg.teacher_steps, cfg.batch_size, args.seed, task.index)
+        keys.add(key)
         if key in earlier and all(str(p) in earlier[key]["teacher"] for p in points):
             rows.append({**earlier[key], **fl})
+            continue
+        if args.tasks and task.index not in [int(x) for x in args.tasks.split(",")]:
             continue
         norm, curve = Normalizer.fit(d.obs), {}
 
@@ -70,6 +75,11 @@ def main() -> None:
         rows.append({"task": task.name, "key": key, "transitions": len(d), **fl,
                      "teacher": {str(p): v for p, v in curve.items()}, "seconds": round(time.time() - start, 1)})
     out.mkdir(parents=True, exist_ok=True)
+    if (out / f"{name}.json").exists():  # rows another run (other --tasks) added meanwhile are kept
+        mine = {r["key"] for r in rows}
+        earlier = {r["key"]: r for r in json.loads((out / f"{name}.json").read_text())["rows"]}
+        rows += [r for k, r in earlier.items() if k not in mine and k in keys]
+        rows.sort(key=lambda r: int(r["task"].rsplit("-", 1)[1]))
     (out / f"{name}.json").write_text(json.dumps({"bags": args.bags, "seed": args.seed, "rows": rows}, indent=1) + "\n")
     head = " | ".join(f"teacher {p // 1000}k" for p in points)
     md = [f"| {family} {quality.upper()} task | transitions | zero action | uniform random | data mean | data best | {head} | s |\n",
