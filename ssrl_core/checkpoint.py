@@ -3,10 +3,14 @@
 A checkpoint holds the multi-head weights, the per-head normalisation statistics, the
 task sequence, the config, the replay buffers and the progress; ``latest.pt`` beside
 them is a copy of the newest. They load with ``weights_only=True`` (no pickled code).
+Every file holds a SHA-256 digest of its content (tensors byte for byte, and every other
+value), verified on every load, so a flipped bit is an error rather than a silently
+different policy.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 from pathlib import Path
@@ -17,12 +21,40 @@ import torch
 FORMAT = "ssrl-checkpoint/1"
 
 
+def digest(obj: Any) -> str:
+    """SHA-256 of a checkpoint payload: dict keys in sorted order, tensors by dtype, shape and bytes."""
+    h = hashlib.sha256()
+
+    def walk(x: Any) -> None:
+        if isinstance(x, dict):
+            h.update(b"{")
+            for k in sorted(x, key=str):
+                h.update(repr(k).encode())
+                walk(x[k])
+            h.update(b"}")
+        elif isinstance(x, (list, tuple)):
+            h.update(b"[")
+            for v in x:
+                walk(v)
+            h.update(b"]")
+        elif isinstance(x, torch.Tensor):
+            t = x.detach().cpu().contiguous()
+            h.update(f"T{t.dtype}{tuple(t.shape)}".encode())
+            h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        else:
+            h.update(repr(x).encode())
+
+    walk(obj)
+    return h.hexdigest()
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
-    """Write ``payload`` to ``path`` and refresh ``latest.pt`` in the same folder, atomically."""
+    """Write ``payload`` (with its digest) to ``path`` and refresh ``latest.pt`` in the same folder, atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
-    torch.save({"format": FORMAT, **payload}, tmp)
+    body = {"format": FORMAT, **payload}
+    torch.save({**body, "sha256": digest(body)}, tmp)
     os.replace(tmp, path)
     latest_tmp = path.with_name("latest.pt.part")
     shutil.copyfile(path, latest_tmp)
@@ -39,4 +71,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path} is not a readable checkpoint: {type(exc).__name__}: {exc}") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise ValueError(f"{path} is not an ssrl checkpoint (format {ck.get('format') if isinstance(ck, dict) else None!r})")
+    stored = ck.pop("sha256", None)
+    if stored is not None and stored != digest(ck):
+        raise ValueError(f"{path} is damaged: its content does not match its SHA-256 digest")
     return ck

@@ -219,6 +219,12 @@ class ReplayBatches:
 Event = Callable[[str, dict[str, Any]], None]
 
 
+def _progress_of(path: Path) -> tuple[int, int]:
+    """(task, phase) of ``task<i>-phase<p>.pt``."""
+    task, phase = path.stem.removeprefix("task").split("-phase")
+    return int(task), int(phase)
+
+
 def _phase_seed(seed: int, task: int, phase: int) -> int:
     return seed * 100_003 + task * 101 + phase
 
@@ -280,7 +286,20 @@ class ContinualLearner:
         latest = self.ckpt_dir / "latest.pt"
         if not latest.exists():
             return None
-        ck = load_checkpoint(latest)
+        try:
+            ck = load_checkpoint(latest)
+        except ValueError as exc:  # fall back to the newest intact phase checkpoint
+            intact = None
+            for path in sorted(self.ckpt_dir.glob("task*-phase*.pt"), key=_progress_of, reverse=True):
+                try:
+                    ck, intact = load_checkpoint(path), path
+                    break
+                except ValueError:
+                    continue
+            if intact is None:
+                raise ValueError(f"{exc}; and no intact task<i>-phase<p>.pt in {self.ckpt_dir}") from None
+            log.warning("%s; resuming from %s instead", exc, intact)
+            latest = intact
         if ck["config"] != self.cfg.to_dict():
             raise ValueError(f"{latest} was written with another config; use another run directory")
         if ck["sequence"] != self.sequence.to_dict():

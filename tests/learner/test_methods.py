@@ -96,3 +96,28 @@ def test_generators_draw_states_like_the_data(method, bags, tmp_path):
 def test_make_method_rejects_unknown():
     with pytest.raises(KeyError):
         make_method(dataclasses.replace(LearnConfig(), method="nope"), 17, 6)
+
+
+def test_checkpoints_are_verified_and_resume_falls_back_to_an_intact_one(bags, tmp_path):
+    import shutil
+
+    from ssrl_core.checkpoint import digest
+
+    cfg = _cfg("finetune")
+    full = ContinualLearner(bags, tmp_path / "full", cfg, progress=False).run()
+    ck_dir = tmp_path / "full" / "checkpoints"
+    ck = load_checkpoint(ck_dir / "latest.pt")
+    # A changed weight that torch itself loads without complaint is refused by its digest.
+    raw = torch.load(ck_dir / "latest.pt", weights_only=True)
+    raw["policy"]["weights"]["trunk.0.weight"][0, 0] += 1e-3
+    torch.save(raw, tmp_path / "tampered.pt")
+    with pytest.raises(ValueError, match="damaged"):
+        load_checkpoint(tmp_path / "tampered.pt")
+    assert digest(ck) != digest({**ck, "progress": {"task": 0, "phase": 0}})
+    # A truncated latest.pt: the run resumes from the newest intact phase checkpoint, same results.
+    shutil.copytree(tmp_path / "full", tmp_path / "cut")
+    (tmp_path / "cut" / "checkpoints" / "task1-phase3.pt").unlink()
+    latest = tmp_path / "cut" / "checkpoints" / "latest.pt"
+    latest.write_bytes(latest.read_bytes()[:2000])
+    resumed = ContinualLearner(bags, tmp_path / "cut", cfg, progress=False).run()
+    assert resumed["matrix"] == full["matrix"]
