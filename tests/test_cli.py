@@ -32,3 +32,9 @@ def test_bad_settings_and_folders_get_one_line(tmp_path, capsys):
     assert "task-abc.mcap" in capsys.readouterr().err
     assert main(["learn", "--bags", str(tmp_path / "nowhere"), "--scale", "smoke"]) == 2
     assert "no such data folder" in capsys.readouterr().err
+
+
+def test_table_rows_must_exist(tmp_path, capsys):
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
+    assert main(["table", "--table", "ablations", "--bags", str(bags), "--scale", "smoke", "--rows", "SS-RL,Nope"]) == 2
+    assert "unknown rows ['Nope']" in capsys.readouterr().err
