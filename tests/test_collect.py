@@ -64,6 +64,13 @@ def test_collect_smoke_slices_one_run_and_resumes(tmp_path, monkeypatch):
     seq = TaskSequence.load(tmp_path / "cheetah-vel" / "sequence.json")
     assert seq.tasks[1].params == json.loads(info.dataset["task"])["params"]
     assert len(list(iter_transitions(m))) == cfg.m_transitions
+    from rosbags.highlevel import AnyReader  # standard readers take the float32 transitions too
+    with AnyReader([mr]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/transition"]
+        assert conns[0].msgtype == "std_msgs/msg/Float32MultiArray"
+        first = reader.deserialize(next(iter(reader.messages(connections=conns)))[2], conns[0].msgtype)
+        assert np.allclose(first.data[:17], arrays.obs[0], atol=1e-6)
+        assert sum(1 for _ in reader.messages(connections=conns)) == len(arrays)
 
     before = mr.stat().st_mtime_ns
     assert collect(cfg, tmp_path, jobs=1, only=(1,)) == [], "a complete task is not collected again"
