@@ -280,7 +280,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     paper = PAPER.get((table, quality), {})
     col = PAPER_FAMILIES.index(family) if family in PAPER_FAMILIES else None
     c = trials[0].config
-    md = [f"# {TABLES[table]['title']}: {family} {quality.upper()}, {trials[0].bags}\n\n",
+    where = f"{Path(trials[0].bags).parent.name}/{Path(trials[0].bags).name}"
+    md = [f"# {TABLES[table]['title']}: {family} {quality.upper()} ({where})\n\n",
           f"Teacher updates {c['teacher_steps']} ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
           f"buffer {c['buffer_size']}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
