@@ -105,8 +105,9 @@ def test_truncation_and_action_clipping():
     assert info["reward_ctrl"] == pytest.approx(-CHEETAH_CTRL_COST * 6.0), "actions are clipped to [-1, 1]"
 
 
-def test_cheetah_model_without_settotalmass_has_the_same_physics():
+def test_cheetah_model_without_settotalmass_has_the_same_physics(tmp_path, monkeypatch):
     """The deprecated compiler attribute is gone; masses, inertias and a rollout agree to rounding."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes the original model's warning to MUJOCO_LOG.TXT here
     import mujoco
     from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
