@@ -130,8 +130,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
             status = 1
             continue
         n = len(arrays)
-        whole = int((arrays.terminated | arrays.truncated).sum())
-        returns = arrays.episode_returns()[:whole] if whole else arrays.episode_returns()
+        returns = arrays.whole_episode_returns()
         rec = info.json("collection")
         if args.markdown:
             task = info.json("task", {})

@@ -37,7 +37,7 @@ import numpy as np
 from ssrl_core.bag import BagWriter, is_complete, read_info
 from ssrl_core.data import Transition
 from ssrl_core.envs import TaskEnv
-from ssrl_core.tasks import FAMILIES, TaskSequence, TaskSpec, check_family, sample_sequence
+from ssrl_core.tasks import TaskSequence, TaskSpec, check_family, sample_sequence
 
 log = logging.getLogger(__name__)
 
@@ -323,4 +323,4 @@ def collect(cfgs: CollectConfig | list[CollectConfig], out: str | Path, jobs: in
         return list(pool.imap_unordered(_worker, todo))
 
 
-__all__ = ["FAMILIES", "CollectConfig", "MediumSlice", "bag_path", "collect", "collect_task", "medium_slice"]
+__all__ = ["CollectConfig", "MediumSlice", "bag_path", "collect", "collect_task", "medium_slice"]

@@ -104,7 +104,7 @@ class LearnConfig:
         """Raise ValueError for settings that cannot work."""
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; expected one of {', '.join(METHODS)}")
-        for name in ("steps", "batch_size", "buffer_size", "candidates", "segment_length", "eval_episodes",
+        for name in ("steps", "teacher_steps", "batch_size", "buffer_size", "candidates", "segment_length", "eval_episodes",
                      "eval_interval", "max_episode_steps", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -118,8 +118,6 @@ class LearnConfig:
             raise ValueError(f"schedule must be sequential or joint, got {self.schedule!r}")
         if self.replay_target not in ("teacher", "data"):
             raise ValueError(f"replay_target must be teacher or data, got {self.replay_target!r}")
-        if self.teacher_steps < 1:
-            raise ValueError(f"teacher_steps must be >= 1, got {self.teacher_steps}")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -496,12 +494,13 @@ class ContinualLearner:
         assert policy is not None
         point: dict[str, Any] = {"step": global_step}
         for j in range(upto + 1):
-            ret = float(np.mean(episode_returns(policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
+            act = policy.numpy_head(j)
+            ret = float(np.mean(episode_returns(act, self.sequence[j], self.cfg.eval_episodes,
                                                 self.cfg.seed * 1000, self.cfg.max_episode_steps)))
             state.curves.setdefault(self.sequence[j].name, []).append((global_step, ret))
             if j in state.buffers and j < upto:
                 obs, targets = state.buffers[j]
-                point[f"buffer_mse_{j}"] = float(np.mean((policy.numpy_head(j)(obs) - targets) ** 2))
+                point[f"buffer_mse_{j}"] = float(np.mean((act(obs) - targets) ** 2))
         if start is not None:
             with torch.no_grad():
                 now = torch.cat([p.flatten() for p in policy.trunk.parameters()])
@@ -555,18 +554,17 @@ class ContinualLearner:
         joint = cfg.schedule == "joint"
         if joint:
             set_seed(_phase_seed(cfg.seed, 0, 1))
-            models = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
+            teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
         else:
             loaded = [self._teacher(j, progress=True) for j in range(n)]
             if any(t is None for t in loaded):
                 self.stopped = True
                 return
-            models = [t.model for t in loaded if t is not None]
+            teachers = [t.model for t in loaded if t is not None]
             state.teachers = {self.sequence[j].name: t.info for j, t in enumerate(loaded) if t is not None}
             set_seed(_phase_seed(cfg.seed, 0, 1))
         for j in range(n):
             policy.add_head(j, norms[j])
-        teachers = models
         data = [self._tensors(j, norms[j]) for j in range(n)]
         opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
         gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, 0, 1))

@@ -133,6 +133,12 @@ class TransitionArrays:
             step=np.array([t.step for t in items], dtype=np.int64),
         )
 
+    def whole_episode_returns(self) -> np.ndarray:
+        """Returns of the episodes that end in the data (a cut last one left out), or of all when none ends."""
+        whole = int((self.terminated | self.truncated).sum())
+        returns = self.episode_returns()
+        return returns[:whole] if whole else returns
+
     def episode_returns(self) -> np.ndarray:
         """Undiscounted return of every episode present, in order of first appearance."""
         _, first, inverse = np.unique(self.episode, return_index=True, return_inverse=True)

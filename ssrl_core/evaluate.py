@@ -57,8 +57,7 @@ def task_floors(tasks: list[TaskSpec], data: list, seed: int, episodes: int, max
     out = []
     for task, d in zip(tasks, data):
         act_dim = d.actions.shape[1]
-        whole = int((d.terminated | d.truncated).sum())
-        returns = d.episode_returns()[:whole] if whole else d.episode_returns()
+        returns = d.whole_episode_returns()
         out.append({
             "zero action": float(np.mean(episode_returns(lambda _o: np.zeros(act_dim), task, episodes, seed * 1000,
                                                          max_episode_steps))),

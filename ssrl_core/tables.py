@@ -225,7 +225,11 @@ def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int
 
 def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int) -> dict[str, list[float]]:
     """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode."""
-    per_seed = [task_floors(bags, seed, eval_episodes, max_episode_steps) for seed in seeds]
+    from ssrl_core.bag import load_task_folder
+    from ssrl_core.evaluate import task_floors as floors_of
+
+    seq, data = load_task_folder(bags)  # read once for every seed
+    per_seed = [floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps) for seed in seeds]
     rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in ("zero action", "uniform random")}
     rows["data, mean episode"] = [float(np.mean([t["data, mean episode"] for t in per_seed[0]]))]
     return rows

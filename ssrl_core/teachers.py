@@ -49,7 +49,11 @@ def teacher_seed(seed: int, task: int) -> int:
 
 def teacher_key(d: TransitionArrays, teacher: TD3BCConfig, steps: int, batch_size: int, seed: int, task: int) -> str:
     """Cache key of μ_task: the data's content, the TD3+BC settings, the budget and the seed."""
-    text = json.dumps({"data": data_hash(d), "teacher": asdict(teacher), "steps": steps, "batch_size": batch_size,
+    return _key(data_hash(d), teacher, steps, batch_size, seed, task)
+
+
+def _key(digest: str, teacher: TD3BCConfig, steps: int, batch_size: int, seed: int, task: int) -> str:
+    text = json.dumps({"data": digest, "teacher": asdict(teacher), "steps": steps, "batch_size": batch_size,
                        "seed": teacher_seed(seed, task)}, sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -106,7 +110,8 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, teache
     The file also records μ_task's own-task return over the learner's evaluation episodes
     (``info["return"]``; reset seeds ``seed*1000 + k``, the ceiling of distillation).
     """
-    key = teacher_key(d, teacher, steps, batch_size, seed, task.index)
+    digest = data_hash(d)  # hashed once: for the key and the record
+    key = _key(digest, teacher, steps, batch_size, seed, task.index)
     path = Path(cache) / f"{key}.pt"
     norm = Normalizer.fit(d.obs)
     if path.exists():
@@ -126,7 +131,7 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, teache
     t = Teacher(model, norm, {})
     returns = episode_returns(t.act_raw, task, eval_episodes, seed * 1000, max_episode_steps)
     t.info = {"key": key, "task": task.name, "steps": steps, "seed": seed, "train_s": round(seconds, 1),
-              "returns": returns, "return": float(np.mean(returns)), "data_hash": data_hash(d)}
+              "returns": returns, "return": float(np.mean(returns)), "data_hash": digest}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
     torch.save({"format": FORMAT, "weights": model.state_dict(), "info": json.dumps(t.info)}, tmp)
