@@ -12,8 +12,46 @@ from pathlib import Path
 from ssrl_core.bag import BagError, iter_transitions, read_info
 
 
+SCALES = ("smoke", "bench", "paper")
+
+
+def _scale_defaults(cls: type, name: str) -> str:
+    """The true default of one field under each scale, e.g. ``bench 10000 (smoke 120, paper 1000000)``.
+
+    A collection budget that differs per family (``sac_steps`` at bench) is listed per family."""
+    from ssrl_core.tasks import FAMILIES
+
+    def at(scale: str, **kw: str) -> str:
+        value = getattr(cls.for_scale(scale, **kw), name)
+        if isinstance(value, tuple):
+            return ",".join(map(str, value))
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    per_family = "family" in {f.name for f in dataclasses.fields(cls)}
+    shown = {}
+    for scale in SCALES:
+        if per_family and name != "family":
+            values = {family: at(scale, family=family) for family in FAMILIES}
+            shown[scale] = (next(iter(values.values())) if len(set(values.values())) == 1
+                            else ", ".join(f"{f} {v}" for f, v in values.items()))
+        else:
+            shown[scale] = at(scale)
+    if len(set(shown.values())) == 1:
+        return shown["bench"]
+    return f"bench {shown['bench']} (smoke {shown['smoke']}, paper {shown['paper']})"
+
+
+def _bool(text: str) -> bool:
+    """``true``/``false`` (also 1/0, yes/no) for a boolean config field."""
+    if text.lower() in ("1", "true", "yes"):
+        return True
+    if text.lower() in ("0", "false", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
 def _add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
-    """One ``--flag`` per dataclass field, its docstring as help (defaults come from the scale)."""
+    """One ``--flag`` per dataclass field: its docstring as help, and its default under each ``--scale``."""
     import ast
     import inspect
 
@@ -21,13 +59,13 @@ def _add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str
     body = ast.parse(inspect.getsource(cls)).body[0].body  # type: ignore[attr-defined]
     for node, nxt in zip(body, body[1:]):
         if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = str(nxt.value.value)  # type: ignore[union-attr]
+            docs[node.target.id] = " ".join(str(nxt.value.value).split())  # type: ignore[union-attr]
     for f in dataclasses.fields(cls):
         if f.name in skip:
             continue
-        kind = {"int": int, "float": float, "str": str}.get(str(f.type), str)
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None,
-                            help=f"{docs.get(f.name, '')} (default from --scale; base {f.default})")
+        kind = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type), str)
+        text = f"{docs.get(f.name, '')} (default: {_scale_defaults(cls, f.name)})".replace("%", "%%")
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None, help=text)
 
 
 def _overrides(args: argparse.Namespace, cls: type) -> dict:
@@ -170,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("collect", help="collect M-R and M datasets with online SAC, per task")
-    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset")
+    p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset (default: bench)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
-    p.add_argument("--jobs", type=int, default=2, help="tasks collected in parallel (one process each)")
+    p.add_argument("--jobs", type=int, default=2, help="tasks collected in parallel, one process each (default: 2)")
     p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
     _add_config_args(p, CollectConfig)
     p.set_defaults(func=_cmd_collect)
@@ -180,28 +218,29 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("learn", help="run the continual offline learner (Algorithm 1) on a folder of task bags")
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")
-    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset")
+    p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset (default: bench)")
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
     _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "baselines", "policy_hidden"))
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
     p.add_argument("--table", default="methods",
-                   help="comma-separated: methods (Tables I/II), ablations (III), buffer (IV), lambda (V)")
-    p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (its name is the quality)")
-    p.add_argument("--scale", default="bench", choices=("smoke", "bench", "paper"), help="budget preset of every trial")
-    p.add_argument("--seeds", default="0", help="comma-separated seeds")
+                   help="comma-separated: methods (Tables I/II), ablations (III), buffer (IV), lambda (V) (default: methods)")
+    p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap, its name the quality (default: bags/cheetah-vel/mr)")
+    p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset of every trial (default: bench)")
+    p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
     p.add_argument("--rows", default="", help="comma-separated row labels to run (default: every row), e.g. 'SS-RL,Finetune'")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
-    p.add_argument("--cache", default="runs/cache", help="run directories and shared teachers (checkpoints stay here)")
+    p.add_argument("--cache", default="runs/cache", help="run directories and shared teachers; checkpoints stay here (default: runs/cache)")
     p.add_argument("--results", default="benchmarks/results/trials",
-                   help="one small result file per finished trial, keyed by config and data content; tables are built from them")
-    p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go")
+                   help="one small result file per finished trial, keyed by config and data content; tables are built from them "
+                        "(default: benchmarks/results/trials)")
+    p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go (default: tables)")
     p.set_defaults(func=_cmd_table)
     p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")
     p.add_argument("--checkpoint", required=True, help="checkpoint file")
-    p.add_argument("--episodes", type=int, default=5, help="episodes per head")
+    p.add_argument("--episodes", type=int, default=5, help="episodes per head (default: 5)")
     p.add_argument("--seed", type=int, default=None, help="reset seed (default: the learner's evaluation seed)")
     p.add_argument("--max-episode-steps", type=int, default=None, help="horizon (default: the checkpoint's)")
     p.add_argument("--json", action="store_true", help="print JSON (task name -> returns) instead of a table")

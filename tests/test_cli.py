@@ -38,3 +38,32 @@ def test_table_rows_must_exist(tmp_path, capsys):
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
     assert main(["table", "--table", "ablations", "--bags", str(bags), "--scale", "smoke", "--rows", "SS-RL,Nope"]) == 2
     assert "unknown rows ['Nope']" in capsys.readouterr().err
+
+
+def test_every_help_shows_the_true_defaults(capsys):
+    import pytest
+
+    from ssrl_core.collect import CollectConfig
+
+    for command in ("collect", "learn", "table", "evaluate", "inspect"):
+        with pytest.raises(SystemExit) as done:
+            main([command, "--help"])
+        assert done.value.code == 0, command
+        text = " ".join(capsys.readouterr().out.split())
+        if command == "collect":
+            bench = CollectConfig.for_scale("bench", "ant-dir")
+            assert f"ant-dir {bench.sac_steps}" in text and f"bench {bench.mr_floor}" in text and "10 % of" in text
+        if command == "learn":
+            bench, paper = LearnConfig.for_scale("bench"), LearnConfig.for_scale("paper")
+            assert f"(default: bench {bench.steps} (smoke 120, paper {paper.steps}))" in text
+
+
+def test_boolean_settings_parse_true_and_false(capsys):
+    from ssrl_core.cli import _bool
+
+    assert _bool("false") is False and _bool("True") is True
+    import pytest
+
+    with pytest.raises(SystemExit):
+        main(["collect", "--float32", "maybe", "--out", "/nonexistent"])
+    assert "expected true or false" in capsys.readouterr().err
