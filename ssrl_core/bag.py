@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,19 +81,36 @@ def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray, d
 
 
 class BagWriter:
-    """Writes a ROS 2 MCAP file atomically (``<path>.part``, renamed on :meth:`close`).
+    """Writes a ROS 2 MCAP file atomically: into a ``.part`` file of its own, moved into place on :meth:`close`.
+
+    The target is never replaced unless ``overwrite``: a file already there is refused at
+    the start, and one that appears while recording is left alone (the recording stays in
+    its ``.part`` file, and the error names it). An exclusive lock on ``<path>.lock`` keeps
+    a second writer of the same path out.
 
     Args:
         path: the ``.mcap`` file to create.
         metadata: string values of the ``ssrl.dataset`` record.
         chunk_size: bytes per zstd chunk.
+        overwrite: replace an existing ``path``.
+
+    Raises:
+        ValueError: ``path`` exists (without ``overwrite``), another writer holds its
+            lock, or its folder cannot be created or written.
     """
 
-    def __init__(self, path: str | Path, metadata: dict[str, str], chunk_size: int = 1 << 20):
+    def __init__(self, path: str | Path, metadata: dict[str, str], chunk_size: int = 1 << 20, overwrite: bool = False):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(self.path.name + ".part")
-        self._file: BinaryIO = open(self._tmp, "wb")
+        self.overwrite = overwrite
+        if self.path.exists() and not overwrite:
+            raise ValueError(f"{self.path} already exists; choose another name or allow overwriting")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._lock = _exclusive_lock(self.path.with_name(self.path.name + ".lock"))
+            self._tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}-{secrets.token_hex(3)}.part")
+            self._file: BinaryIO = open(self._tmp, "wb")
+        except OSError as exc:
+            raise ValueError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="ssrl")
         self._writer.add_metadata(DATASET_METADATA, {"format_version": FORMAT_VERSION, **metadata})
@@ -103,6 +121,11 @@ class BagWriter:
         self.n_transitions = 0
         self.n_messages = 0
         self._closed = False
+
+    @property
+    def part(self) -> Path:
+        """The unfinished file this writer writes to."""
+        return self._tmp
 
     def channel(self, topic: str, type_name: str) -> int:
         """Channel id of ``topic`` with type ``type_name``, registered on first use."""
@@ -139,6 +162,10 @@ class BagWriter:
         type_name, dtype = (TRANSITION_TYPE_F32, "<f4") if float32 else (TRANSITION_TYPE, "<f8")
         self.write_raw(TRANSITION_TOPIC, type_name, encode_float64_multiarray(layout, pack_transition(t), dtype), log_time_ns)
 
+    def flush(self) -> None:
+        """Finish the chunk in progress and hand it to the OS, so that a crash loses nothing before it."""
+        self._writer.flush()
+
     def close(self, summary: dict[str, Any] | None = None, dataset: dict[str, str] | None = None) -> Path:
         """Write the summary record (and late ``dataset`` metadata), finish the file, move it into place."""
         if self._closed:
@@ -150,8 +177,47 @@ class BagWriter:
         self._writer.add_metadata(SUMMARY_METADATA, record)
         self._writer.finish()
         self._file.close()
-        os.replace(self._tmp, self.path)
         self._closed = True
+        return self._publish()
+
+    def salvage(self, dataset: dict[str, str] | None = None) -> Path:
+        """After a failed write (disk full): keep every complete chunk as a readable file at ``path``.
+
+        The unfinished tail is cut off (which frees the space the closing records need)
+        and the file is finished in place; see :func:`ssrl_core.repair.finish_in_place`.
+
+        Raises:
+            ValueError: not even the closing records fit; the ``.part`` file is kept
+                for ``ssrl bag repair``.
+        """
+        from ssrl_core.repair import finish_in_place
+
+        if self._closed:
+            return self.path
+        try:
+            self._file.close()
+        except OSError:
+            pass  # what the OS could not take is cut off below
+        self._closed = True
+        try:
+            finish_in_place(self._tmp, dataset or {})
+        except OSError as exc:
+            raise ValueError(f"could not finish {self._tmp} ({exc.strerror or exc}); "
+                             f"run `ssrl bag repair {self._tmp}` once there is space") from None
+        return self._publish()
+
+    def _publish(self) -> Path:
+        """Move the finished ``.part`` into place without replacing a file unless ``overwrite``."""
+        try:
+            if self.overwrite:
+                os.replace(self._tmp, self.path)
+            else:
+                os.link(self._tmp, self.path)
+                self._tmp.unlink()
+        except FileExistsError:
+            raise ValueError(f"{self.path} appeared while recording; the recording is kept as {self._tmp}") from None
+        finally:
+            self._release()
         return self.path
 
     def abort(self) -> None:
@@ -160,6 +226,26 @@ class BagWriter:
             self._file.close()
             self._tmp.unlink(missing_ok=True)
             self._closed = True
+            self._release()
+
+    def _release(self) -> None:
+        lock, self._lock = self._lock, None
+        if lock is not None:
+            Path(lock.name).unlink(missing_ok=True)  # still held: no other writer is inside
+            lock.close()
+
+
+def _exclusive_lock(path: Path) -> BinaryIO:
+    """Hold an exclusive ``flock`` on ``path`` (kept while the returned file is open)."""
+    import fcntl
+
+    f = open(path, "a+b")
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise ValueError(f"another writer is recording to {path.with_suffix('')} (it holds {path})") from None
+    return f
 
 
 @dataclass

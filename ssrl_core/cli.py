@@ -1,4 +1,4 @@
-"""The ``ssrl`` command line: ``ssrl collect``, ``ssrl inspect``."""
+"""The ``ssrl`` command line: ``collect``, ``learn``, ``table``, ``evaluate``, ``inspect``, ``repair``."""
 
 from __future__ import annotations
 
@@ -200,6 +200,15 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return status
 
 
+def _cmd_repair(args: argparse.Namespace) -> int:
+    from ssrl_core.repair import repair
+
+    out, found = repair(args.file, args.out or None)
+    arrays_note = f"{found.n_transitions} transitions, {found.n_messages} messages"
+    print(f"{args.file}: {found.problem}; kept {arrays_note} of its complete chunks in {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssrl``."""
     from ssrl_core.collect import CollectConfig
@@ -249,6 +258,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("bags", nargs="+", help="MCAP files")
     p.add_argument("--markdown", action="store_true", help="one Markdown table row per file")
     p.set_defaults(func=_cmd_inspect)
+    p = sub.add_parser("repair", help="turn an unfinished (.part) or cut-off recording into a valid file of its complete "
+                                      "chunks; the original is kept")
+    p.add_argument("file", help="the damaged MCAP file")
+    p.add_argument("--out", default="", help="output file (default: X.mcap for X.mcap.<writer>.part, else X.repaired.mcap)")
+    p.set_defaults(func=_cmd_repair)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -194,7 +194,7 @@ def episode_stats(steps: list[Transition]) -> dict[str, Any]:
 
 
 def _write(path: Path, meta: dict[str, str], steps: list[Transition], dt: float, float32: bool) -> int:
-    writer = BagWriter(path, meta)
+    writer = BagWriter(path, meta, overwrite=True)  # only called for a task being (re)done
     dt_ns = int(round(dt * 1e9))
     try:
         for k, t in enumerate(steps):

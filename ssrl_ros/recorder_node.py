@@ -3,8 +3,13 @@
 Messages are taken serialised (CDR) from the middleware and written unchanged with
 :class:`ssrl_core.bag.BagWriter`, so the file reads back with ``ros2 bag``, rosbags
 and :func:`ssrl_core.bag.iter_transitions`. The file is finished (summary and footer)
-when the node stops, including on Ctrl-C. ``~/status`` (diagnostic_msgs/DiagnosticStatus,
-latched) reports how many messages of each topic were written so far.
+when the node stops, on Ctrl-C or SIGTERM. Chunks are handed to the OS every
+``flush_period`` seconds, so a crash or a full disk loses at most that much: on a write
+error the node logs one error, finishes a readable file of every complete chunk
+(:meth:`BagWriter.salvage`) and exits with status 1. An existing ``output`` is never
+replaced unless ``overwrite`` is true, and a second recorder of the same file is refused.
+``~/status`` (diagnostic_msgs/DiagnosticStatus, latched) reports how many messages of
+each topic were written so far.
 """
 
 from __future__ import annotations
@@ -19,9 +24,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from ssrl_core.bag import BagWriter
+from ssrl_core.bag import BagWriter, read_info
 from ssrl_ros.qos import LATCHED, STREAM
-from ssrl_ros.runtime import declare_parameters, run_node
+from ssrl_ros.runtime import NodeFailure, declare_parameters, run_node
 
 TOPIC_TYPES = {
     "transition": (Float64MultiArray, "std_msgs/msg/Float64MultiArray"),
@@ -40,6 +45,8 @@ PARAMETERS = {
     "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence"],
                f"topics to record, of: {', '.join(TOPIC_TYPES)}"),
     "quality": ("", "dataset quality tag stored in the metadata (e.g. mr, m)"),
+    "overwrite": (False, "replace an existing output file (otherwise the node refuses to start)"),
+    "flush_period": (1.0, "seconds between flushes of the chunk in progress (at most this much is lost on a crash)"),
 }
 
 
@@ -55,12 +62,16 @@ class RecorderNode(Node):
             raise ValueError(f"cannot record topic(s) {unknown}; known: {', '.join(TOPIC_TYPES)}")
         self.output = p["output"]
         self.quality = p["quality"]
-        self.writer = BagWriter(self.output, {"recorder": "recorder_node"})
+        if not p["flush_period"] > 0:
+            raise ValueError(f"flush_period must be > 0 seconds, got {p['flush_period']}")
+        self.writer = BagWriter(self.output, {"recorder": "recorder_node"}, overwrite=bool(p["overwrite"]))
+        self.failed = ""
         self.sequence_json = ""
         self.counts = {self.resolve_topic_name(t): 0 for t in topics}
         self._reported: dict[str, int] = {}
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", LATCHED)
         self.create_timer(0.2, self._report)
+        self.create_timer(float(p["flush_period"]), lambda: self._guarded(self.writer.flush))
         for topic in topics:
             msg_type, type_name = TOPIC_TYPES[topic]
             resolved = self.resolve_topic_name(topic)
@@ -70,11 +81,22 @@ class RecorderNode(Node):
 
     def _writer_for(self, resolved: str, type_name: str, topic: str):
         def write(raw: bytes) -> None:
-            self.writer.write_raw(resolved, type_name, raw, self.get_clock().now().nanoseconds)
+            self._guarded(lambda: self.writer.write_raw(resolved, type_name, raw, self.get_clock().now().nanoseconds))
             self.counts[resolved] += 1
             if topic == "task_sequence":
                 self.sequence_json = deserialize_message(raw, String).data
         return write
+
+    def _guarded(self, op) -> None:
+        """Run one write; a failing one (disk full, file too large) ends the recording with status 1."""
+        if self.failed:
+            raise NodeFailure(self.failed)
+        try:
+            op()
+        except OSError as exc:
+            self.failed = f"writing {self.writer.part} failed: {exc.strerror or exc}"
+            self.get_logger().error(f"{self.failed}; stopping, and keeping every complete chunk in {self.output}")
+            raise NodeFailure(self.failed) from None
 
     def _report(self) -> None:
         """Publish the per-topic message counts (latched) when they changed."""
@@ -94,8 +116,25 @@ class RecorderNode(Node):
                 dataset.update(family=seq["family"], sequence=self.sequence_json)
             except (ValueError, KeyError):
                 self.get_logger().warn("task_sequence message is not a task sequence; not stored")
-        self.writer.close(dataset=dataset)
-        self.get_logger().info(f"wrote {self.writer.n_messages} messages ({self.writer.n_transitions} transitions) to {self.output}")
+        if not self.failed:
+            try:
+                self.writer.close(dataset=dataset)
+                self.get_logger().info(f"wrote {self.writer.n_messages} messages ({self.writer.n_transitions} transitions) "
+                                       f"to {self.output}")
+                return
+            except OSError as exc:
+                self.failed = f"finishing {self.writer.part} failed: {exc.strerror or exc}"
+                self.get_logger().error(self.failed)
+            except ValueError as exc:  # the output appeared meanwhile; the recording stays in its .part file
+                self.get_logger().error(str(exc))
+                raise NodeFailure(str(exc)) from None
+        try:
+            self.writer.salvage(dataset)
+        except ValueError as exc:
+            self.get_logger().error(str(exc))
+            return
+        found = read_info(self.output).summary.get("n_transitions", "?")
+        self.get_logger().error(f"kept {found} transitions of the complete chunks in {self.output} (a readable file)")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -7,33 +7,63 @@ import time
 from typing import Any, Callable
 
 import rclpy
+import rclpy.signals
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
+class NodeFailure(RuntimeError):
+    """Raised by a node (after logging why) to end itself with exit status 1, cleaning up first."""
+
+
 def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None,
              on_exit: Callable[[Node], None] | None = None) -> int:
-    """Init rclpy, spin the node ``make()`` until Ctrl-C or shutdown, clean up; exit code.
+    """Init rclpy, spin the node ``make()`` until SIGINT, SIGTERM or shutdown, clean up; exit code.
 
-    A ValueError while building the node (a bad parameter) is printed and gives 2.
+    SIGINT and SIGTERM (what systemd, docker and launch send) behave the same: the spin
+    loop ends, ``on_exit`` runs while the context is still valid (so it may publish and
+    flush), and the exit status is 0. A second signal during clean-up ends the process.
+    rclpy's own handlers are not installed: they shut the context down under running
+    timers, whose next publish then fails. A ValueError while building the node (a bad
+    parameter) is printed as one line and gives 2; a :class:`NodeFailure` gives 1.
     """
-    rclpy.init(args=args)
+    import signal
+
+    stop: list[int] = []
+
+    def request_stop(signum: int, frame: Any) -> None:
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = None
+    status = 0
     try:
         node = make()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor = rclpy.get_global_executor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)  # a signal is seen within 0.1 s
+    except ExternalShutdownException:
         pass
+    except NodeFailure:
+        status = 1
     except ValueError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
-        return 2
+        status = 2
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if node is not None:
-            if on_exit is not None:
-                on_exit(node)
-            node.destroy_node()
+            try:
+                if on_exit is not None:
+                    on_exit(node)
+            except NodeFailure:
+                status = 1
+            finally:
+                node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
 
 
 def spin_until(node: Node, cond: Callable[[], bool], timeout: float, what: str) -> None:

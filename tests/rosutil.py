@@ -11,24 +11,34 @@ from rclpy.node import Node
 from tests.conftest import node_executable
 
 
-def start_node(install: Path, env: dict[str, str], name: str, *params: str) -> subprocess.Popen:
-    """Start ``install/ssrl_ros/lib/ssrl_ros/<name>`` with ``-p`` parameters, output captured."""
+def start_node(install: Path, env: dict[str, str], name: str, *params: str, file_size_limit: int = 0) -> subprocess.Popen:
+    """Start ``install/ssrl_ros/lib/ssrl_ros/<name>`` with ``-p`` parameters, output captured.
+
+    ``file_size_limit`` (bytes) sets RLIMIT_FSIZE in the child: a write past it fails
+    with EFBIG, which stands in for a full disk."""
     args = [str(node_executable(install, name)), "--ros-args"]
     for p in params:
         args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def limit() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=limit if file_size_limit else None)
 
 
-def stop(proc: subprocess.Popen, timeout: float = 15.0) -> str:
-    """Ctrl-C a node process, wait for it, and return its output."""
+def stop(proc: subprocess.Popen, timeout: float = 15.0, sig: int = signal.SIGINT) -> str:
+    """Signal a node process (Ctrl-C unless ``sig``), wait for it, and return its output."""
     if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
     try:
         out, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
         out, _ = proc.communicate()
-        raise AssertionError(f"process did not exit on SIGINT:\n{out}")
+        raise AssertionError(f"process did not exit on {signal.Signals(sig).name}:\n{out}")
     return out
 
 
@@ -48,3 +58,14 @@ class RecorderWatch:
 
     def count(self, topic: str) -> int:
         return self.counts.get(topic, 0)
+
+
+def wait_exit(proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    """Wait for a node process that is expected to end by itself; its output."""
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        raise AssertionError(f"process did not exit by itself within {timeout:.0f} s:\n{out}")
+    return out

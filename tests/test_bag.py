@@ -166,3 +166,91 @@ def test_every_corruption_is_a_bag_error_naming_the_file(tmp_path):
                 outcomes["BagError"] += 1
         path.unlink()
     assert outcomes["BagError"] > 100, outcomes
+
+
+def test_a_recording_is_never_replaced_and_one_writer_holds_a_path(tmp_path):
+    first = _write(tmp_path / "r.mcap", _transitions(1, 30))
+    with pytest.raises(ValueError, match="already exists"):
+        BagWriter(first, {})
+    assert len(list(iter_transitions(first))) == 30, "the refused writer must not touch the first recording"
+    a = BagWriter(tmp_path / "s.mcap", {})
+    with pytest.raises(ValueError, match="another writer is recording"):
+        BagWriter(tmp_path / "s.mcap", {})
+    b = BagWriter(tmp_path / "t.mcap", {})
+    assert a.part != b.part and a.part.name.startswith("s.mcap.") and a.part.suffix == ".part"
+    a.write_transition(_transitions(1, 1)[0], 0)
+    (tmp_path / "s.mcap").write_bytes(b"someone else's file")
+    with pytest.raises(ValueError, match="appeared while recording; the recording is kept as"):
+        a.close()
+    assert (tmp_path / "s.mcap").read_bytes() == b"someone else's file" and is_complete(a.part)
+    b.abort()
+    assert not list(tmp_path.glob("*.lock")) and not (tmp_path / "t.mcap").exists()
+    replaced = BagWriter(first, {}, overwrite=True)
+    replaced.write_transition(_transitions(1, 1)[0], 0)
+    assert len(list(iter_transitions(replaced.close()))) == 1
+
+
+_FILL_UNTIL_FULL = """
+import resource, sys
+sys.path.insert(0, {repo!r})
+from ssrl_core.bag import BagWriter
+from tests.test_bag import _transitions
+resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))  # writes past it fail with EFBIG, like a full disk
+w = BagWriter({path!r}, {{"family": "cheetah-vel"}}, chunk_size=1 << 20)
+items = _transitions(40, 50)
+try:
+    for i, t in enumerate(items):
+        w.write_transition(t, i)
+        if i % 20 == 19:
+            w.flush()
+except OSError as exc:
+    print("write failed:", exc.strerror, "after", i)
+    w.salvage({{"quality": "mr"}})
+    sys.exit(3)
+"""
+
+
+def test_a_write_error_keeps_every_complete_chunk_readable(tmp_path):
+    import subprocess
+    import sys
+
+    from ssrl_core.repair import scan
+
+    repo = str(Path(__file__).resolve().parents[1])
+    path = tmp_path / "full.mcap"
+    proc = subprocess.run([sys.executable, "-c", _FILL_UNTIL_FULL.format(repo=repo, limit=60_000, path=str(path))],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3 and "write failed: File too large" in proc.stdout, proc.stdout + proc.stderr
+    kept = list(iter_transitions(path))  # the closing summary matches what was kept
+    assert 100 <= len(kept) < 2000 and len(kept) % 20 == 0, "whole flushed chunks are kept, the cut-off one is not"
+    want = _transitions(40, 50)
+    assert all(np.array_equal(a.obs, b.obs) and a.step == b.step for a, b in zip(kept, want))
+    info = read_info(path)
+    assert info.dataset["quality"] == "mr" and "write error" in info.summary["repaired"]
+    with AnyReader([path]) as reader:
+        assert sum(1 for _ in reader.messages()) == len(kept)
+    assert not list(tmp_path.glob("*.part")) and scan(path).finished
+
+
+def test_repair_turns_a_cut_or_unfinished_file_into_its_complete_chunks(tmp_path, capsys):
+    from ssrl_core.cli import main
+
+    items = _transitions()
+    data = _write(tmp_path / "whole.mcap", items).read_bytes()
+    rng = np.random.default_rng(5)
+    for k, cut in enumerate(sorted(rng.integers(200, len(data), 12).tolist()) + [len(data) - 1]):
+        cut_file = tmp_path / f"cut{k}.mcap"
+        cut_file.write_bytes(data[:cut])
+        with pytest.raises(BagError, match="truncated"):
+            list(iter_transitions(cut_file))
+        assert main(["repair", str(cut_file)]) == 0
+        assert "kept" in capsys.readouterr().out
+        repaired = list(iter_transitions(tmp_path / f"cut{k}.repaired.mcap"))
+        assert repaired == [] or all(np.array_equal(a.next_obs, b.next_obs) for a, b in zip(repaired, items))
+        assert cut_file.read_bytes() == data[:cut], "the original is kept"
+    assert len(repaired) == len(items), "a cut footer loses no transition"
+    part = tmp_path / "live.mcap.1234-abcdef.part"
+    part.write_bytes(data[: len(data) // 2])
+    assert main(["repair", str(part)]) == 0 and len(list(iter_transitions(tmp_path / "live.mcap"))) > 0
+    assert main(["repair", str(part)]) == 2 and "already exists" in capsys.readouterr().err
+    assert main(["repair", str(tmp_path / "whole.mcap")]) == 2 and "already a finished file" in capsys.readouterr().err
