@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 
 import pytest
@@ -53,7 +54,8 @@ def test_learner_reports_checkpoints_and_serves_while_training(colcon_install, r
     assert (tmp_path / "run" / "results.json").exists()
 
 
-def test_ctrl_c_stops_cleanly_and_keeps_last_checkpoint(colcon_install, ros_env, client, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_cleanly_and_keeps_last_checkpoint(colcon_install, ros_env, client, tmp_path, sig):
     bags = write_task_folder(tmp_path / "bags")
     proc = _learner(colcon_install, ros_env, bags, tmp_path / "run", 4000)
     try:
@@ -61,8 +63,8 @@ def test_ctrl_c_stops_cleanly_and_keeps_last_checkpoint(colcon_install, ros_env,
         client.create_subscription(String, "/learner/checkpoint", lambda m: checkpoints.append(m.data), LATCHED)
         spin_until(client, lambda: bool(checkpoints), 120.0, "the first task's checkpoint")
     finally:
-        out = stop(proc, timeout=30.0)
-    assert proc.returncode == 0, out
+        out = stop(proc, timeout=30.0, sig=sig)
+    assert proc.returncode == 0 and "Traceback" not in out, out
     latest = load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")
     assert latest["progress"]["task"] >= 0 and latest["progress"]["phase"] in (1, 2, 3)
     assert not list((tmp_path / "run" / "checkpoints").glob("*.part")), "no half-written checkpoint is left"

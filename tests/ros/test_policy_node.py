@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 from pathlib import Path
 
@@ -209,3 +210,22 @@ def test_nodes_survive_fuzzed_observations_and_actions(colcon_install, ros_env, 
     assert not failed, failed
     assert "skipped observation" in outs["policy"] and "rejected action" in outs["sim"]
     assert "Traceback" not in outs["policy"] + outs["sim"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_a_running_loop_cleanly_every_time(colcon_install, ros_env, client, checkpoints, sig):
+    """SIGTERM (systemd, docker, launch) and SIGINT end sim_node and policy_node mid-loop with status 0, 4 times in a row."""
+    good, _, _ = checkpoints
+    transitions = []
+    client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(1), STREAM)
+    for attempt in range(4):
+        sim = start_node(colcon_install, ros_env, "sim_node", "max_episode_steps:=30", "n_tasks:=2")
+        policy = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}")
+        try:
+            k = len(transitions)
+            spin_until(client, lambda: len(transitions) > k + 20, 60.0, "the closed loop to run")
+        finally:
+            outs = {"policy": stop(policy, sig=sig), "sim": stop(sim, sig=sig)}
+        for name, proc in (("policy", policy), ("sim", sim)):
+            assert proc.returncode == 0, f"attempt {attempt}, {name}: {outs[name]}"
+            assert "Traceback" not in outs[name] and "RCLError" not in outs[name], outs[name]
