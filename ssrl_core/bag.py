@@ -15,7 +15,7 @@ import json
 import os
 import secrets
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO, Iterator
 
@@ -327,7 +327,9 @@ def iter_transitions(path: str | Path, topic: str = TRANSITION_TOPIC) -> Iterato
 
     Checks: valid MCAP with CRCs, well-formed transitions of one (obs, action) size,
     consecutive ``step`` within each episode, the closing summary present and its
-    transition count equal to what was read.
+    transition count equal to what was read. A recording that spans a sim_node restart
+    (episode ids that begin again at 0) is whole: an episode id that comes back at step 0
+    starts new episodes, whose ids are moved past every id seen before.
 
     Raises:
         BagError: the file is missing, truncated, corrupt or inconsistent; the error
@@ -343,6 +345,7 @@ def _transitions(path: Path, topic: str, scan: _Scan) -> Iterator[Transition]:
         raise BagError(path, "no such file", recovered)
     last: dict[int, int] = {}
     seen_episodes: set[int] = set()
+    shift = 0
     dims: tuple[int, int] | None = None
     try:
         with open(path, "rb") as stream:
@@ -356,11 +359,18 @@ def _transitions(path: Path, topic: str, scan: _Scan) -> Iterator[Transition]:
                     dims = (t.obs.size, t.action.size)
                 elif (t.obs.size, t.action.size) != dims:
                     raise ValueError(f"message {record.sequence}: (obs, action) sizes {(t.obs.size, t.action.size)} differ from {dims}")
+                if shift:
+                    t = replace(t, episode=t.episode + shift)
+                if t.step == 0 and t.episode in seen_episodes:
+                    # sim_node restarted and counts episodes from 0 again: new episodes, with ids past all seen
+                    extra = max(seen_episodes) + 1 - t.episode
+                    shift += extra
+                    t = replace(t, episode=t.episode + extra)
                 if t.episode in last:
                     if t.step != last[t.episode] + 1:
                         raise ValueError(f"episode {t.episode} jumps from step {last[t.episode]} to {t.step}: transitions missing")
                 elif t.episode in seen_episodes:
-                    raise ValueError(f"episode {t.episode} resumes after another episode began")
+                    raise ValueError(f"episode {t.episode} resumes at step {t.step} after another episode began")
                 seen_episodes.add(t.episode)
                 last = {t.episode: t.step}
                 recovered.append(t)

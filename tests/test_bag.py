@@ -254,3 +254,20 @@ def test_repair_turns_a_cut_or_unfinished_file_into_its_complete_chunks(tmp_path
     assert main(["repair", str(part)]) == 0 and len(list(iter_transitions(tmp_path / "live.mcap"))) > 0
     assert main(["repair", str(part)]) == 2 and "already exists" in capsys.readouterr().err
     assert main(["repair", str(tmp_path / "whole.mcap")]) == 2 and "already a finished file" in capsys.readouterr().err
+
+
+def test_a_recording_across_a_sim_restart_keeps_every_transition(tmp_path):
+    from dataclasses import replace
+
+    run1 = _transitions(2, 30, seed=1)  # episodes 0, 1
+    cut = [t for t in _transitions(3, 30, seed=2) if not (t.episode == 2 and t.step >= 12)]  # 0, 1, then 2 cut at step 12
+    run3 = [replace(t, episode=0) for t in _transitions(1, 20, seed=3)]  # restarted again during its first episode
+    read = list(iter_transitions(_write(tmp_path / "r.mcap", run1 + cut + run3)))
+    assert len(read) == len(run1) + len(cut) + len(run3)
+    assert [r.episode for r in read[::10]] == [0] * 3 + [1] * 3 + [2] * 3 + [3] * 3 + [4, 4] + [5, 5], "unique episode ids"
+    assert all(np.array_equal(a.obs, b.obs) for a, b in zip(read, run1 + cut + run3))
+    arrays, _ = read_transitions(tmp_path / "r.mcap")
+    assert len(np.unique(arrays.episode)) == 6
+    resumed = run1 + [replace(t, step=t.step + 5) for t in _transitions(1, 5, seed=4)]
+    with pytest.raises(BagError, match="episode 0 resumes at step 5"):
+        list(iter_transitions(_write(tmp_path / "bad.mcap", resumed)))
