@@ -114,6 +114,18 @@ class TaskSequence:
         known = ", ".join(t.name for t in self.tasks)
         raise ValueError(f"unknown task {key!r} in {self.family} sequence (seed {self.seed}); known: {known}")
 
+    def differs_from(self, other: "TaskSequence") -> str:
+        """Why a policy of ``other`` cannot serve this sequence's tasks ("" when it can).
+
+        It can when the family is the same and every task both hold has the same
+        parameters (one may hold more tasks: a later checkpoint of the same run)."""
+        if other.family != self.family:
+            return f"it is for {other.family}, this loop runs {self.family}"
+        for mine, theirs in zip(self.tasks, other.tasks):
+            if mine != theirs:
+                return f"its task {theirs.index} ({theirs.name}) has other parameters than the served one"
+        return ""
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form."""
         return {"family": self.family, "seed": self.seed, "tasks": [t.to_dict() for t in self.tasks]}

@@ -7,17 +7,21 @@ Topics:
   in  ``learner/checkpoint`` std_msgs/String             a new checkpoint from learner_node: hot reload
 Services:
   ``switch_task``  lifecycle_msgs/srv/ChangeState  transition.id = task index or transition.label = task name
-  ``~/reload``     std_srvs/srv/Trigger            reload the ``checkpoint`` file (or the last announced one)
+  ``~/reload``     std_srvs/srv/Trigger            start loading the ``checkpoint`` file (or the last announced one)
+  out ``~/reload_result`` std_msgs/String (latched)   outcome of each load: JSON {path, success, message}
 
 Inference is a NumPy forward pass (no autograd) on the executor thread; an observation
 of another task than the active head (sent before the simulator followed a switch) is
 not answered. Loading happens on a background thread and the new policy is swapped
-in between two observations; a checkpoint that fails to load or does not match the
-observation/action sizes is refused and the old policy keeps running.
+in between two observations, so ``~/reload`` answers at once that loading started, and
+the outcome follows on ``~/reload_result``. A checkpoint that fails to load, does not
+match the observation/action sizes, or comes from another family or task sequence
+(unless ``allow_other_sequence``) is refused and the old policy keeps running.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import threading
 from dataclasses import dataclass
@@ -41,6 +45,7 @@ PARAMETERS = {
     "task_index": (-1, "initial head (-1: the first head of the checkpoint)"),
     "serve_switch_task": (True, "serve /switch_task and publish /active_task; false: follow /active_task of another node"),
     "follow_learner": (True, "hot-reload when learner_node announces a checkpoint on learner/checkpoint"),
+    "allow_other_sequence": (False, "accept a reload from another family or task sequence than the served one"),
 }
 
 
@@ -79,7 +84,9 @@ class PolicyNode(Node):
         self.skipped = 0
         self._lock = threading.Lock()
         self._last_announced = ""
+        self.allow_other_sequence = bool(p["allow_other_sequence"])
         self.pub_action = self.create_publisher(Float64MultiArray, "action", STREAM)
+        self.pub_reload = self.create_publisher(String, "~/reload_result", LATCHED)
         self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED_QUEUE)
         self.create_service(Trigger, "~/reload", self._on_reload)
         self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
@@ -170,7 +177,8 @@ class PolicyNode(Node):
             response.success, response.message = False, "no checkpoint path: set the checkpoint parameter"
             return response
         self._load_in_background(path)
-        response.success, response.message = True, f"loading {path}"
+        response.success = True
+        response.message = f"loading {path} in the background; the outcome follows on {self.resolve_topic_name('~/reload_result')}"
         return response
 
     def _load_in_background(self, path: str) -> None:
@@ -183,10 +191,14 @@ class PolicyNode(Node):
             if cur is not None and (loaded.policy.obs_dim, loaded.policy.act_dim) != (cur.policy.obs_dim, cur.policy.act_dim):
                 raise ValueError(f"{path} is for observation/action sizes {(loaded.policy.obs_dim, loaded.policy.act_dim)}, "
                                  f"the running policy uses {(cur.policy.obs_dim, cur.policy.act_dim)}")
+            why = "" if cur is None or self.allow_other_sequence else cur.sequence.differs_from(loaded.sequence)
+            if why:
+                raise ValueError(f"{path}: {why} (set allow_other_sequence to load it anyway)")
             if self.task >= 0 and self.task not in loaded.heads:
                 raise ValueError(f"{path} has no head for the active task {self.task}")
         except ValueError as exc:
             self.get_logger().error(f"refused checkpoint, the old policy keeps running: {exc}")
+            self._report_load(path, False, f"refused: {exc}")
             return
         with self._lock:
             self.pending = loaded
@@ -195,6 +207,13 @@ class PolicyNode(Node):
                 self.task = self.task if self.task >= 0 else loaded.policy.tasks[0]
                 self._announce()
         self.get_logger().info(f"loaded {path}; it takes over at the next observation")
+        self._report_load(path, True, f"heads {loaded.policy.tasks}; takes over at the next observation")
+
+    def _report_load(self, path: str, success: bool, message: str) -> None:
+        try:
+            self.pub_reload.publish(String(data=json.dumps({"path": path, "success": success, "message": message})))
+        except Exception:  # the node is shutting down
+            pass
 
 
 def main(args: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from ssrl_core.bag import iter_transitions
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.continual import ContinualLearner, LearnConfig
 from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.tasks import sample_sequence
 from ssrl_ros.messages import transition_from_msg
 from ssrl_ros.qos import LATCHED, LATCHED_QUEUE, STREAM
 from ssrl_ros.runtime import call_service as call
@@ -32,7 +33,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
-    """A 2-head smoke checkpoint, a copy with other weights, and a broken file."""
+    """A 2-head smoke checkpoint, a copy with other weights, and a broken file (and walker/walker.pt beside them)."""
     base = tmp_path_factory.mktemp("ckpt")
     bags = write_task_folder(base / "bags")
     ContinualLearner(bags, base / "run", LearnConfig.for_scale("smoke", method="finetune", steps=100), progress=False).run()
@@ -44,6 +45,8 @@ def checkpoints(tmp_path_factory):
     other = save_checkpoint(base / "other" / "other.pt", {k: v for k, v in ck.items() if k != "format"})
     broken = base / "broken.pt"
     broken.write_bytes(good.read_bytes()[:1000])
+    ck["sequence"] = sample_sequence("walker-dir", 0).to_dict()  # same sizes (17/6), another family
+    save_checkpoint(base / "walker" / "walker.pt", {k: v for k, v in ck.items() if k != "format"})
     return good, other, broken
 
 
@@ -89,13 +92,29 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
         spin_until(client, lambda: len(transitions) > n + 20, 20.0, "the loop to keep running after a refused switch")
         # A malformed observation from elsewhere is skipped, never answered with NaN.
         bad_obs.publish(Float64MultiArray(data=[float("nan")] * 3))
-        # A broken checkpoint is refused; the old policy keeps running.
+        # A broken checkpoint and another family's (same sizes) are refused; the old policy keeps running.
+        results = []
+        client.create_subscription(String, "/policy_node/reload_result", lambda m: results.append(json.loads(m.data)), LATCHED)
         notice.publish(String(data=str(broken)))
+        spin_until(client, lambda: any(r["path"] == str(broken) for r in results), 30.0, "the outcome of the broken load")
+        walker = broken.parent / "walker" / "walker.pt"
+        notice.publish(String(data=str(walker)))
+        spin_until(client, lambda: any(r["path"] == str(walker) for r in results), 30.0, "the outcome of the walker load")
+        assert [r["success"] for r in results] == [False, False] and "it is for walker-dir" in results[1]["message"]
         n = len(transitions)
-        spin_until(client, lambda: len(transitions) > n + 30, 20.0, "steps after the broken checkpoint")
+        spin_until(client, lambda: len(transitions) > n + 30, 20.0, "steps after the refused checkpoints")
+        assert request(label="cheetah-vel-1"), "the served sequence still switches"
         n_reload = len(transitions)
         notice.publish(String(data=str(other)))
+        spin_until(client, lambda: len(results) == 3, 30.0, "the outcome of the good load")
+        assert results[2]["success"] and results[2]["path"] == str(other)
         spin_until(client, lambda: len(transitions) > n_reload + 60, 30.0, "steps after the good reload")
+        answer = call(client, reload, Trigger.Request())
+        assert answer.success and "in the background" in answer.message and "/policy_node/reload_result" in answer.message
+        spin_until(client, lambda: len(results) == 4, 30.0, "the outcome of ~/reload")
+        assert results[3] == {"path": str(good), "success": True, "message": results[3]["message"]}
+        n_back = len(transitions)
+        spin_until(client, lambda: len(transitions) > n_back + 60, 30.0, "steps after ~/reload")
         seen = len(transitions)  # the loop keeps running: wait for the recorder to pass this count, not a moving one
         spin_until(client, lambda: watch.count("/transition") >= seen, 20.0, "the recorder to catch up")
     finally:
@@ -105,7 +124,7 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
     assert "/switch_task refused" in outs["policy"] and "refused checkpoint" in outs["policy"]
     assert "skipped observation" in outs["policy"]
 
-    # Every recorded step's action is the output of the head of its task, old weights then new.
+    # Every recorded step's action is the output of the head of its task: old weights, new, old again.
     old, new = _heads(good), _heads(other)
     recorded = list(iter_transitions(bag))
     missing = {(t.episode, t.step) for t in transitions} - {(t.episode, t.step) for t in recorded}
@@ -121,7 +140,9 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
         else:
             raise AssertionError(f"action of step {t.step} (task {t.task}) is neither head's output")
     first_new = which.index("new")
-    assert "old" not in which[first_new:], "after the swap only the new policy acts"
+    last_new = len(which) - 1 - which[::-1].index("new")
+    assert set(which[first_new:last_new + 1]) == {"new"}, "after the swap only the new policy acts"
+    assert set(which[last_new + 1:]) == {"old"} and len(which) - last_new > 60, "~/reload brought the first weights back"
     tasks = [t.task for t in recorded]
     k = tasks.index(1)
     assert set(tasks[:k]) == {0} and set(tasks[k:]) == {1}, "one switch, between two steps"
