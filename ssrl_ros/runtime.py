@@ -110,7 +110,32 @@ def task_interfaces(node: Node, serve: bool, on_switch: Callable[[Any], tuple[bo
         return response
 
     node.create_service(ChangeState, "switch_task", serve_switch)
+    _warn_on_other_servers(node, node.resolve_service_name("switch_task"))
     return node.create_publisher(State, "active_task", LATCHED)
+
+
+def _warn_on_other_servers(node: Node, service: str, period: float = 1.0) -> None:
+    """Warn (every 10 s while it lasts) when another node serves ``service`` too: both would obey every switch."""
+
+    def check() -> None:
+        if node.count_services(service) <= 1:
+            return
+        others = []
+        for name, ns in node.get_node_names_and_namespaces():
+            full = f"{ns.rstrip('/')}/{name}"
+            if full == node.get_fully_qualified_name():
+                continue
+            try:
+                served = node.get_service_names_and_types_by_node(name, ns)
+            except Exception:  # the other node left meanwhile
+                continue
+            if any(srv == service for srv, _ in served):
+                others.append(full)
+        node.get_logger().warn(
+            f"another node also serves {service} ({', '.join(others) or 'unknown'}): both obey every switch; "
+            "run all but one with serve_switch_task:=false", throttle_duration_sec=10.0)
+
+    node.create_timer(period, check)
 
 
 def declare_parameters(node: Node, table: dict[str, tuple[Any, str]]) -> dict[str, Any]:

@@ -11,14 +11,18 @@ from rclpy.node import Node
 from tests.conftest import node_executable
 
 
-def start_node(install: Path, env: dict[str, str], name: str, *params: str, file_size_limit: int = 0) -> subprocess.Popen:
+def start_node(install: Path, env: dict[str, str], name: str, *params: str, file_size_limit: int = 0,
+               node_name: str = "") -> subprocess.Popen:
     """Start ``install/ssrl_ros/lib/ssrl_ros/<name>`` with ``-p`` parameters, output captured.
 
+    ``node_name`` renames the node (``-r __node:=...``).
     ``file_size_limit`` (bytes) sets RLIMIT_FSIZE in the child: a write past it fails
     with EFBIG, which stands in for a full disk."""
     args = [str(node_executable(install, name)), "--ros-args"]
     for p in params:
         args += ["-p", p]
+    if node_name:
+        args += ["-r", f"__node:={node_name}"]
 
     def limit() -> None:
         import resource

@@ -150,3 +150,24 @@ def test_follower_sim_tracks_active_task(colcon_install, ros_env, client):
         out = stop(sim)
     assert sim.returncode == 0, out
     assert "switched to ant-dir-2" in out
+
+
+def test_a_second_switch_task_server_is_reported(colcon_install, ros_env, client):
+    """Two sim_nodes that both serve /switch_task: each warns, naming the other."""
+    from rcl_interfaces.msg import Log
+    from rclpy.qos import QoSProfile
+
+    warnings: list[str] = []
+    client.create_subscription(Log, "/rosout", lambda m: warnings.append(m.msg) if m.level >= Log.WARN else None,
+                               QoSProfile(depth=100))
+    first = start_node(colcon_install, ros_env, "sim_node", "family:=cheetah-vel")
+    second = start_node(colcon_install, ros_env, "sim_node", "family:=cheetah-vel", node_name="sim_node_b")
+    try:
+        def both_warned() -> bool:
+            return (any("also serves /switch_task (/sim_node_b)" in w for w in warnings)
+                    and any("also serves /switch_task (/sim_node)" in w for w in warnings))
+
+        spin_until(client, both_warned, 60.0, "both servers to warn")
+    finally:
+        outs = [stop(first), stop(second)]
+    assert first.returncode == 0 and second.returncode == 0, outs
