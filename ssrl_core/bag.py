@@ -29,7 +29,7 @@ from zstandard import ZstdError
 
 from ssrl_core.data import Transition, TransitionArrays, layout_sizes, pack_transition, unpack_transition
 from ssrl_core.msgdefs import msgdef
-from ssrl_core.tasks import TaskSequence
+from ssrl_core.tasks import FAMILY_DIMS, TaskSequence
 
 TRANSITION_TOPIC = "/transition"
 TRANSITION_TYPE = "std_msgs/msg/Float64MultiArray"
@@ -41,8 +41,8 @@ SUMMARY_METADATA = "ssrl.summary"
 FORMAT_VERSION = "1"
 
 
-class BagError(RuntimeError):
-    """A dataset file that cannot be read whole.
+class BagError(ValueError):
+    """A dataset file that cannot be read whole (a ValueError: bad input, reported in one line).
 
     Attributes:
         path: the file.
@@ -53,7 +53,8 @@ class BagError(RuntimeError):
         self.path = Path(path)
         self.reason = reason
         self.recovered = recovered
-        super().__init__(f"{self.path}: {reason} ({len(recovered)} transitions recovered before it)")
+        kept = f" ({len(recovered)} transitions recovered before it)" if recovered else ""
+        super().__init__(f"{self.path}: {reason}{kept}")
 
 
 def encode_float64_multiarray(layout: list[tuple[str, int]], data: np.ndarray, dtype: str = "<f8") -> bytes:
@@ -254,10 +255,16 @@ class BagInfo:
 
     dataset: dict[str, str] = field(default_factory=dict)
     summary: dict[str, str] = field(default_factory=dict)
+    path: Path | None = None
 
     def json(self, key: str, default: Any = None) -> Any:
-        """A ``ssrl.dataset`` value decoded from JSON."""
-        return json.loads(self.dataset[key]) if key in self.dataset else default
+        """A ``ssrl.dataset`` value decoded from JSON; ValueError naming the file and key when it is not JSON."""
+        if key not in self.dataset:
+            return default
+        try:
+            return json.loads(self.dataset[key])
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{self.path}: metadata {key!r} is not valid JSON ({exc})") from None
 
 
 class _Scan:
@@ -265,7 +272,7 @@ class _Scan:
 
     def __init__(self, path: Path):
         self.path = path
-        self.info = BagInfo()
+        self.info = BagInfo(path=path)
         self.footer_seen = False
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
@@ -310,7 +317,23 @@ READ_ERRORS = (McapError, ValueError, struct.error, EOFError, OSError, IndexErro
 
 
 def _diagnose(path: Path, exc: Exception) -> str:
-    """Say whether a read failure comes from a cut-off file or from damaged content."""
+    """Say whether a read failure comes from another kind of file, a cut-off file or damaged content."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+    except OSError as err:
+        return f"cannot read the file: {err.strerror or err}"
+    if not head:
+        return "empty file"
+    if not head.startswith(MCAP_MAGIC):
+        try:
+            text = head.decode("utf-8")
+        except UnicodeDecodeError as err:  # a character cut at byte 64 still counts as text
+            text = head[: err.start].decode("utf-8") if err.start >= len(head) - 3 else None
+        if text is not None and all(c.isprintable() or c in "\r\n\t" for c in text):
+            return f"not an MCAP file but text, starting {text.splitlines()[0][:40]!r}" if text.strip() else \
+                "not an MCAP file but blank text"
+        return "not an MCAP file (it does not start with the MCAP magic)"
     try:
         with open(path, "rb") as f:
             f.seek(max(0, path.stat().st_size - len(MCAP_MAGIC)))
@@ -318,7 +341,7 @@ def _diagnose(path: Path, exc: Exception) -> str:
     except OSError:
         whole = False
     if isinstance(exc, EndOfFile) or not whole:
-        return "truncated file: it ends before the MCAP footer"
+        return "truncated file: it ends before the MCAP footer (`ssrl repair` keeps its complete chunks)"
     return f"corrupt file: {type(exc).__name__}: {exc}"
 
 
@@ -440,7 +463,10 @@ def load_task_folder(folder: str | Path) -> tuple[TaskSequence, list[TransitionA
         arrays, info = read_transitions(path)
         if "sequence" not in info.dataset:
             raise ValueError(f"{path} does not record its task sequence (metadata 'sequence')")
-        sequences.append(TaskSequence.from_dict(json.loads(info.dataset["sequence"])))
+        try:
+            sequences.append(TaskSequence.from_dict(info.json("sequence")))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: metadata 'sequence' is not a task sequence ({exc})") from None
         data.append(arrays)
     if any(s != sequences[0] for s in sequences):
         raise ValueError(f"the files in {folder} come from different task sequences")
@@ -448,7 +474,11 @@ def load_task_folder(folder: str | Path) -> tuple[TaskSequence, list[TransitionA
     indices = [int(p.stem.split("-")[1]) for p in files]
     if indices != list(range(len(files))) or len(files) > len(seq):
         raise ValueError(f"{folder} must hold task-0 .. task-{len(seq) - 1}; found {[p.name for p in files]}")
+    want = FAMILY_DIMS[seq.family]
     for i, arrays in enumerate(data):
+        if (arrays.obs.shape[1], arrays.actions.shape[1]) != want:
+            raise ValueError(f"{files[i]} holds {arrays.obs.shape[1]}/{arrays.actions.shape[1]}-dim observations/actions; "
+                             f"its sequence is {seq.family}, which has {want[0]}/{want[1]}")
         if set(arrays.task.tolist()) != {i}:
             raise ValueError(f"{files[i]} holds transitions of tasks {sorted(set(arrays.task.tolist()))}, expected {i}")
     return TaskSequence(seq.family, seq.seed, seq.tasks[: len(files)]), data

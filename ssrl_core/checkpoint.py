@@ -65,10 +65,18 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Read a checkpoint; ValueError naming the file when it is not one."""
     path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such checkpoint file")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head != b"PK\x03\x04":  # torch.save writes a zip archive
+        what = "an empty file" if not head else "not a torch checkpoint (no zip archive)"
+        raise ValueError(f"{path} is {what}")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for a damaged file
-        raise ValueError(f"{path} is not a readable checkpoint: {type(exc).__name__}: {exc}") from None
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(f"{path} is not a readable checkpoint: {type(exc).__name__}: {first[:200]}") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise ValueError(f"{path} is not an ssrl checkpoint (format {ck.get('format') if isinstance(ck, dict) else None!r})")
     stored = ck.pop("sha256", None)

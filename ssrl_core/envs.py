@@ -23,7 +23,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 
-from ssrl_core.tasks import WALKER_PARAM_BASES, TaskSpec, check_family
+from ssrl_core.tasks import FAMILY_DIMS, WALKER_PARAM_BASES, TaskSpec, check_family
 
 DEFAULT_MAX_EPISODE_STEPS = 1000
 CHEETAH_CTRL_COST = 0.05
@@ -201,4 +201,4 @@ def make_env(task: TaskSpec, max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS)
 
 def env_dims(family: str) -> tuple[int, int]:
     """(observation dim, action dim) of a family: ant 27/8, cheetah 17/6, walker 17/6."""
-    return {"ant-dir": (27, 8), "cheetah-vel": (17, 6), "walker-dir": (17, 6)}[check_family(family)]
+    return FAMILY_DIMS[check_family(family)]

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 FAMILIES = ("ant-dir", "cheetah-vel", "walker-dir")
+FAMILY_DIMS = {"ant-dir": (27, 8), "cheetah-vel": (17, 6), "walker-dir": (17, 6)}
+"""(observation dim, action dim) of each family's environment."""
 """Names of the supported task families."""
 
 WALKER_PARAM_BASES = {"body_mass": 1.5, "body_inertia": 1.5, "dof_damping": 1.3, "geom_friction": 1.5}
@@ -68,6 +70,8 @@ class TaskSpec:
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "TaskSpec":
         """Inverse of :meth:`to_dict`; validates the family and parameters."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a task spec must be an object, got {d!r}")
         try:
             spec = TaskSpec(family=check_family(d["family"]), index=int(d["index"]), params=dict(d["params"]))
         except KeyError as exc:
@@ -137,6 +141,8 @@ class TaskSequence:
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "TaskSequence":
         """Inverse of :meth:`to_dict`."""
+        if not isinstance(d, dict) or not isinstance(d.get("tasks"), list):
+            raise ValueError(f"expected an object with a 'tasks' list, got {type(d).__name__}")
         tasks = tuple(TaskSpec.from_dict(t) for t in d["tasks"])
         family = check_family(d["family"])
         if any(t.family != family for t in tasks):
@@ -149,8 +155,17 @@ class TaskSequence:
 
     @staticmethod
     def load(path: str | Path) -> "TaskSequence":
-        """Read a sequence written by :meth:`save`."""
-        return TaskSequence.from_dict(json.loads(Path(path).read_text()))
+        """Read a sequence written by :meth:`save`; ValueError naming the file and the problem."""
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read the task sequence file: {exc.strerror or exc}") from None
+        try:
+            return TaskSequence.from_dict(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from None
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a task sequence ({exc})") from None
 
 
 def sample_sequence(family: str, seed: int, n_tasks: int = 5) -> TaskSequence:

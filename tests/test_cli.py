@@ -67,3 +67,52 @@ def test_boolean_settings_parse_true_and_false(capsys):
     with pytest.raises(SystemExit):
         main(["collect", "--float32", "maybe", "--out", "/nonexistent"])
     assert "expected true or false" in capsys.readouterr().err
+
+
+def test_foreign_files_and_bad_metadata_get_one_line_naming_them(tmp_path, capsys):
+    import json as _json
+
+    import numpy as np
+
+    from ssrl_core.bag import BagWriter
+    from ssrl_core.data import Transition
+    from ssrl_core.tasks import TaskSequence, sample_sequence
+
+    (tmp_path / "text.mcap").write_text("hello\nworld\n")
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    (tmp_path / "binary.mcap").write_bytes(bytes(range(200, 256)) * 4)
+    assert main(["inspect", str(tmp_path / "text.mcap"), str(tmp_path / "empty.mcap"), str(tmp_path / "binary.mcap")]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"error: {tmp_path / 'text.mcap'}: not an MCAP file but text, starting 'hello'",
+                   f"error: {tmp_path / 'empty.mcap'}: empty file",
+                   f"error: {tmp_path / 'binary.mcap'}: not an MCAP file (it does not start with the MCAP magic)"]
+    (tmp_path / "README.md").write_text("# not a checkpoint\n")
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "README.md")]) == 2
+    assert capsys.readouterr().err.strip() == f"ssrl evaluate: error: {tmp_path / 'README.md'} is not a torch checkpoint (no zip archive)"
+
+    # A cheetah-vel sequence over ant-sized (27/8) data is refused before any training.
+    folder = tmp_path / "ant-as-cheetah"
+    seq = sample_sequence("cheetah-vel", 0, 2)
+    rng = np.random.default_rng(0)
+    for task in range(2):
+        w = BagWriter(folder / f"task-{task}.mcap", {"family": "cheetah-vel", "sequence": seq.to_json()})
+        dim = 17 if task == 0 else 27
+        for step in range(10):
+            w.write_transition(Transition(rng.normal(size=dim), rng.uniform(-1, 1, 6 if task == 0 else 8), 0.0,
+                                          rng.normal(size=dim), False, step == 9, task, 0, step), step)
+        w.close()
+    assert main(["learn", "--bags", str(folder), "--scale", "smoke", "--out", str(tmp_path / "r")]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "task-1.mcap holds 27/8-dim" in line and "cheetah-vel, which has 17/6" in line and "\n" not in line
+    assert not (tmp_path / "r" / "checkpoints").exists()
+
+    # Sequence files: missing, not JSON, a JSON list.
+    (tmp_path / "bad.json").write_text("{\n")
+    (tmp_path / "list.json").write_text(_json.dumps([1, 2]))
+    for name, words in (("missing.json", "cannot read"), ("bad.json", "not valid JSON"), ("list.json", "not a task sequence")):
+        try:
+            TaskSequence.load(tmp_path / name)
+        except ValueError as exc:
+            assert str(exc).startswith(f"{tmp_path / name}: {words}"), exc
+        else:
+            raise AssertionError(f"{name} was accepted")

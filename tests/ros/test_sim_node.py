@@ -171,3 +171,22 @@ def test_a_second_switch_task_server_is_reported(colcon_install, ros_env, client
     finally:
         outs = [stop(first), stop(second)]
     assert first.returncode == 0 and second.returncode == 0, outs
+
+
+def test_bad_files_end_a_node_with_one_line(colcon_install, ros_env, tmp_path):
+    """A missing or malformed sequence file (sim_node) and a damaged bag (learner_node): status 2, one line naming it."""
+    from tests.learner.synthetic import write_task_folder
+    from tests.rosutil import wait_exit
+
+    (tmp_path / "list.json").write_text("[1, 2]")
+    bags = write_task_folder(tmp_path / "bags", n_tasks=2, episodes=2, length=20)
+    data = (bags / "task-1.mcap").read_bytes()
+    (bags / "task-1.mcap").write_bytes(data[: len(data) // 2])
+    cases = [("sim_node", (f"sequence_file:={tmp_path / 'missing.json'}",), "missing.json: cannot read the task sequence file"),
+             ("sim_node", (f"sequence_file:={tmp_path / 'list.json'}",), "list.json: not a task sequence"),
+             ("learner_node", (f"bags:={bags}", "scale:=smoke", f"run_dir:={tmp_path / 'run'}"), "task-1.mcap: truncated file")]
+    for name, params, words in cases:
+        proc = start_node(colcon_install, ros_env, name, *params)
+        out = wait_exit(proc)
+        assert proc.returncode == 2 and words in out and "Traceback" not in out, out
+        assert sum(1 for line in out.splitlines() if "error" in line.lower()) == 1, out
