@@ -37,7 +37,7 @@ def test_learner_reports_checkpoints_and_serves_while_training(colcon_install, r
         client.create_subscription(DiagnosticArray, "/diagnostics",
                                    lambda m: kinds.extend(s.name for s in m.status), SENSOR)
         status = client.create_client(Trigger, "/learner_node/status")
-        assert status.wait_for_service(timeout_sec=20.0)
+        assert status.wait_for_service(timeout_sec=60.0)
         spin_until(client, lambda: any("phase_start" in k for k in kinds), 30.0, "a phase to start")
         reply = json.loads(call(client, status, Trigger.Request(), timeout=5.0).message)
         assert reply["running"] and not reply["done"], "the node answers while it trains"

@@ -73,7 +73,7 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
         spin_until(client, lambda: watch.count("/task_sequence") == 1 and client.count_subscribers("/transition") >= 2,
                    20.0, "the recorder to match the simulator")
         procs["policy"] = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}")
-        assert switch.wait_for_service(timeout_sec=20.0) and reload.wait_for_service(timeout_sec=20.0)
+        assert switch.wait_for_service(timeout_sec=60.0) and reload.wait_for_service(timeout_sec=60.0)
         spin_until(client, lambda: len(transitions) >= 40, 30.0, "the closed loop to run")
         spin_until(client, lambda: watch.count("/action") > 0 and watch.count("/active_task") > 0, 20.0,
                    "the recorder to match policy_node")

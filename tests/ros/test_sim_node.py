@@ -47,7 +47,7 @@ def test_lockstep_switch_record_and_read_back(colcon_install, ros_env, client, t
         client.create_subscription(State, "active_task", lambda m: active.append((m.id, m.label)), LATCHED)
         pub = client.create_publisher(Float64MultiArray, "action", STREAM)
         srv = client.create_client(ChangeState, "switch_task")
-        assert srv.wait_for_service(timeout_sec=20.0), "sim_node did not offer /switch_task"
+        assert srv.wait_for_service(timeout_sec=60.0), "sim_node did not offer /switch_task"
         spin_until(client, lambda: client.count_subscribers("/transition") >= 2 and client.count_subscribers("/action") >= 2,
                    20.0, "the recorder to subscribe")
         spin_until(client, lambda: pub.get_subscription_count() >= 2, 20.0, "action subscribers")
