@@ -25,10 +25,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ssrl_core.bag import read_transitions  # noqa: E402
-from ssrl_core.dynamics import DynamicsConfig, GaussianEnsemble  # noqa: E402
+from ssrl_core.config import DynamicsConfig, MBTSConfig  # noqa: E402
+from ssrl_core.dynamics import GaussianEnsemble  # noqa: E402
 from ssrl_core.networks import Normalizer, mlp  # noqa: E402
 from ssrl_core.selection import pca_select, split_trajectories  # noqa: E402
-from ssrl_core.stitching import MBTSConfig, stitch, train_mbts  # noqa: E402
+from ssrl_core.stitching import stitch, train_mbts  # noqa: E402
 from ssrl_core.td3bc import TD3BC  # noqa: E402
 
 

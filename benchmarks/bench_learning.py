@@ -20,7 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ssrl_core.continual import ContinualLearner, LearnConfig  # noqa: E402
+from ssrl_core.config import LearnConfig  # noqa: E402
+from ssrl_core.continual import ContinualLearner  # noqa: E402
+
 from ssrl_core.metrics import matrix_markdown  # noqa: E402
 
 METHODS = ("ss-rl", "finetune", "multitask")

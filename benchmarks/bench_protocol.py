@@ -31,7 +31,7 @@ def main() -> None:
     import torch
 
     from ssrl_core.bag import load_task_folder
-    from ssrl_core.continual import LearnConfig
+    from ssrl_core.config import LearnConfig
     from ssrl_core.evaluate import episode_returns
     from ssrl_core.networks import Normalizer
     from ssrl_core.tables import task_floors

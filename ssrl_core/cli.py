@@ -9,7 +9,7 @@ import logging
 import sys
 from pathlib import Path
 
-from ssrl_core.bag import BagError, iter_transitions, read_info
+from ssrl_core.bag import BagError
 
 
 SCALES = ("smoke", "bench", "paper")
@@ -73,7 +73,8 @@ def _overrides(args: argparse.Namespace, cls: type) -> dict:
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
-    from ssrl_core.collect import CollectConfig, collect
+    from ssrl_core.collect import collect
+    from ssrl_core.config import CollectConfig
 
     overrides = _overrides(args, CollectConfig)
     families = overrides.pop("family", "cheetah-vel").split(",")
@@ -85,7 +86,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
-    from ssrl_core.continual import ContinualLearner, LearnConfig
+    from ssrl_core.continual import ContinualLearner
+    from ssrl_core.config import LearnConfig
 
     cfg = LearnConfig.for_scale(args.scale, **_overrides(args, LearnConfig)).validate()
     out = args.out or f"runs/{Path(args.bags).parent.name}-{Path(args.bags).name}-{cfg.method}-{args.scale}-seed{cfg.seed}"
@@ -211,7 +213,7 @@ def _cmd_repair(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssrl``."""
-    from ssrl_core.collect import CollectConfig
+    from ssrl_core.config import CollectConfig
 
     parser = argparse.ArgumentParser(prog="ssrl", description="Continual offline RL (SS-RL) for robots.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -223,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
     _add_config_args(p, CollectConfig)
     p.set_defaults(func=_cmd_collect)
-    from ssrl_core.continual import LearnConfig
+    from ssrl_core.config import LearnConfig
 
     p = sub.add_parser("learn", help="run the continual offline learner (Algorithm 1) on a folder of task bags")
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")

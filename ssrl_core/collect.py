@@ -35,76 +35,14 @@ import gymnasium as gym
 import numpy as np
 
 from ssrl_core.bag import BagWriter, is_complete, read_info
+from ssrl_core.config import CollectConfig
 from ssrl_core.data import Transition
 from ssrl_core.envs import TaskEnv
-from ssrl_core.tasks import TaskSequence, TaskSpec, check_family, sample_sequence
+from ssrl_core.tasks import TaskSequence, TaskSpec, sample_sequence
 
 log = logging.getLogger(__name__)
 
 QUALITIES = ("mr", "m")
-
-BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 120_000}
-"""SAC budget per task at bench scale (40k steps left cheetah-vel's fast targets near standing
-still; bags/README.md gives what each budget reached)."""
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    """Settings of one collection run (saved in every file's metadata)."""
-
-    family: str = "cheetah-vel"
-    """Task family: ant-dir, cheetah-vel or walker-dir."""
-    seed: int = 0
-    """Seed of the task sequence, SAC and the environments."""
-    n_tasks: int = 5
-    """Length of the task sequence."""
-    sac_steps: int = 40_000
-    """SAC environment steps per task; the reference is the best evaluation within them."""
-    learning_starts: int = 1_000
-    """Uniform-random warm-up steps before SAC learns (at most 10 % of ``mr_floor``)."""
-    eval_interval: int = 5_000
-    """Environment steps between evaluations of the deterministic policy."""
-    eval_episodes: int = 5
-    """Episodes per evaluation, and for the uniform-random and zero-action returns."""
-    mr_floor: int = 30_000
-    """M-R holds at least this many transitions (more when medium comes later)."""
-    m_transitions: int = 10_000
-    """Transitions of the M dataset, rolled out with the medium policy."""
-    max_episode_steps: int = 1_000
-    """Episode horizon."""
-    medium_fraction: float = 1.0 / 3.0
-    """Fraction of the way from uniform random to the reference that defines medium."""
-    float32: bool = True
-    """Store transitions as ``std_msgs/Float32MultiArray`` (half the size of float64)."""
-
-    @staticmethod
-    def for_scale(scale: str, family: str = "cheetah-vel", **overrides: Any) -> "CollectConfig":
-        """Config of a named scale: ``smoke`` (seconds), ``bench`` (minutes per task), ``paper``."""
-        presets = {
-            "smoke": dict(sac_steps=600, learning_starts=40, eval_interval=200, eval_episodes=1, mr_floor=400,
-                          m_transitions=200, max_episode_steps=100),
-            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)]),
-            "paper": dict(sac_steps=1_000_000, learning_starts=10_000, eval_interval=10_000, mr_floor=200_000,
-                          m_transitions=100_000),
-        }
-        if scale not in presets:
-            raise ValueError(f"unknown scale {scale!r}; expected one of {', '.join(presets)}")
-        return dataclasses.replace(CollectConfig(family=family), **{**presets[scale], **overrides})
-
-    def validate(self) -> "CollectConfig":
-        """Raise ValueError for settings that cannot work."""
-        check_family(self.family)
-        for name in ("n_tasks", "sac_steps", "eval_interval", "eval_episodes", "mr_floor", "m_transitions",
-                     "max_episode_steps", "learning_starts"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.mr_floor > self.sac_steps:
-            raise ValueError(f"mr_floor {self.mr_floor} exceeds the SAC budget sac_steps {self.sac_steps}")
-        if self.learning_starts > 0.1 * self.mr_floor:
-            raise ValueError(f"learning_starts {self.learning_starts} is more than 10 % of mr_floor {self.mr_floor}")
-        if not 0.0 < self.medium_fraction <= 1.0:
-            raise ValueError(f"medium_fraction must be in (0, 1], got {self.medium_fraction}")
-        return self
 
 
 def bag_path(out: str | Path, family: str, quality: str, task_index: int) -> Path:

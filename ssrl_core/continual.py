@@ -14,7 +14,6 @@ phase being seeded from (seed, task, phase), reaches the same result.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
 import logging
 import time
@@ -26,142 +25,21 @@ import numpy as np
 import torch
 
 from ssrl_core.bag import load_task_folder
-from ssrl_core.baselines import BaselineConfig, TaskContext, make_method
+from ssrl_core.baselines import TaskContext, make_method
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
+from ssrl_core.config import LearnConfig
 from ssrl_core.data import TransitionArrays
-from ssrl_core.dynamics import DynamicsConfig
 from ssrl_core.evaluate import episode_returns, task_floors
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import split_trajectories
-from ssrl_core.stitching import MBTSConfig
-from ssrl_core.td3bc import TD3BC, TD3BCConfig
+from ssrl_core.td3bc import TD3BC
 from ssrl_core.teachers import Teacher, load_or_train
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
-           "ss-rl-no-mbts")
-"""Learners of this loop: SS-RL, the baselines of the paper and the ablations (``ssrl_core.baselines``)."""
 PHASES = (1, 2, 3)
-BENCH_TEACHER_STEPS = 30_000
-"""Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
-BENCH_STEPS = 10_000
-"""π updates per task at bench scale."""
-
-
-@dataclass(frozen=True)
-class LearnConfig:
-    """Settings of one continual offline run (saved beside every checkpoint and result)."""
-
-    method: str = "ss-rl"
-    """ss-rl, finetune, multitask (all tasks at once), ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts."""
-    seed: int = 0
-    """Seed of every phase (phase seeds derive from it, the task and the phase)."""
-    steps: int = 150_000
-    """Phase-1 updates of π per task (Eq. 13); with ``schedule="joint"`` also the teacher's."""
-    teacher_steps: int = 150_000
-    """TD3+BC updates of each teacher μ_i (``schedule="sequential"``)."""
-    schedule: str = "sequential"
-    """sequential: μ_i trained first (cached, shared by all methods), then π distilled; joint: Algorithm 1's single loop."""
-    replay_target: str = "teacher"
-    """What head j copies on B_j's states in Eq. (13): teacher = μ_j(s) (OER's DBC code), data = the stored action."""
-    batch_size: int = 256
-    """Batch of D_i per update (and of each replayed buffer)."""
-    lambda_r: float = 1.0
-    """Weight λ_r of the replay term of Eq. (13)."""
-    buffer_size: int = 150
-    """Trajectories kept per task in B_i (paper: 50-300)."""
-    candidates: int = 600
-    """Top-2m trajectories by return among which PCA picks the buffer."""
-    segment_length: int = 1000
-    """Steps per trajectory when datasets are cut along episodes."""
-    pca_steps: int = 50
-    """Steps every trajectory is resampled to before PCA."""
-    pca_components: int = 16
-    """PCA components k of Eq. (9)."""
-    eval_episodes: int = 5
-    """Evaluation episodes per task and evaluation."""
-    eval_interval: int = 10_000
-    """Phase-1 updates between learning-curve evaluations."""
-    max_episode_steps: int = 1000
-    """Evaluation horizon."""
-    policy_hidden: tuple[int, ...] = (256, 256)
-    """Trunk of π (the last size feeds the heads)."""
-    teacher: TD3BCConfig = field(default_factory=TD3BCConfig)
-    """TD3+BC settings of the teachers μ_i."""
-    mbts: MBTSConfig = field(default_factory=MBTSConfig)
-    """Stitching models and stitching."""
-    baselines: BaselineConfig = field(default_factory=BaselineConfig)
-    """Settings of EWC, PackNet and the generative-replay baselines."""
-    policy_lr: float = 3e-4
-    """Adam learning rate of π."""
-    threads: int = 1
-    """torch threads of this process."""
-
-    def validate(self) -> "LearnConfig":
-        """Raise ValueError for settings that cannot work."""
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; expected one of {', '.join(METHODS)}")
-        for name in ("steps", "teacher_steps", "batch_size", "buffer_size", "candidates", "segment_length", "eval_episodes",
-                     "eval_interval", "max_episode_steps", "threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not np.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value}")
-        if self.lambda_r < 0:
-            raise ValueError(f"lambda_r must be >= 0, got {self.lambda_r}")
-        if self.schedule not in ("sequential", "joint"):
-            raise ValueError(f"schedule must be sequential or joint, got {self.schedule!r}")
-        if self.replay_target not in ("teacher", "data"):
-            raise ValueError(f"replay_target must be teacher or data, got {self.replay_target!r}")
-        return self
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> "LearnConfig":
-        """Inverse of :meth:`to_dict`."""
-        d = dict(d)
-        d["teacher"] = TD3BCConfig(**{**d["teacher"], "hidden": tuple(d["teacher"]["hidden"])})
-        m = dict(d["mbts"])
-        m["dynamics"] = DynamicsConfig(**{**m["dynamics"], "hidden": tuple(m["dynamics"]["hidden"])})
-        m["value_hidden"] = tuple(m["value_hidden"])
-        d["mbts"] = MBTSConfig(**m)
-        d["baselines"] = BaselineConfig(**d.get("baselines", {}))
-        d["policy_hidden"] = tuple(d["policy_hidden"])
-        return LearnConfig(**d)
-
-    @staticmethod
-    def for_scale(scale: str, **overrides: Any) -> "LearnConfig":
-        """``smoke`` (seconds; tests), ``bench`` (one family within about an hour here), ``paper``."""
-        if scale == "smoke":
-            base = LearnConfig(
-                steps=120, teacher_steps=120, batch_size=64, buffer_size=4, candidates=8, segment_length=25, pca_steps=10,
-                eval_episodes=1, eval_interval=60, max_episode_steps=50, policy_hidden=(64, 64),
-                teacher=TD3BCConfig(hidden=(64, 64)),
-                mbts=MBTSConfig(dynamics=DynamicsConfig(members=3, elites=2, hidden=(32, 32), max_updates=60, eval_every=30),
-                                value_updates=60, value_hidden=(32, 32), cvae_updates=60, cvae_hidden=32,
-                                gan_updates=10, gan_hidden=32, iterations=1),
-                baselines=BaselineConfig(ewc_samples=16, generator_updates=40, generator_hidden=32, generated_pool=256,
-                                         tdgr_horizon=8, diffusion_steps=10, cril_rollout=5))
-        elif scale == "bench":
-            base = LearnConfig(
-                steps=BENCH_STEPS, teacher_steps=BENCH_TEACHER_STEPS, buffer_size=20, candidates=80, segment_length=100,
-                pca_steps=50, eval_episodes=5, eval_interval=2000,
-                mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
-                                cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2),
-                baselines=BaselineConfig(generator_updates=2000, generator_hidden=256, generated_pool=4096))
-        elif scale == "paper":
-            base = LearnConfig()
-        else:
-            raise ValueError(f"unknown scale {scale!r}; expected smoke, bench or paper")
-        return dataclasses.replace(base, **overrides)
 
 
 @dataclass

@@ -10,39 +10,15 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
+from ssrl_core.config import DynamicsConfig
 from ssrl_core.networks import EnsembleMLP
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-
-
-@dataclass(frozen=True)
-class DynamicsConfig:
-    """Ensemble settings (REFERENCE.md: 7 members, 4×200, 5 elites, lr 3e-4, batch 256)."""
-
-    members: int = 7
-    """Ensemble members trained."""
-    elites: int = 5
-    """Members kept (lowest held-out loss)."""
-    hidden: tuple[int, ...] = (200, 200, 200, 200)
-    """Hidden sizes."""
-    lr: float = 3e-4
-    """Adam learning rate."""
-    batch_size: int = 256
-    """Batch per member."""
-    max_updates: int = 20_000
-    """Update budget."""
-    eval_every: int = 250
-    """Updates between held-out evaluations."""
-    patience: int = 5
-    """Evaluations without improvement before stopping."""
-    holdout: float = 0.1
-    """Held-out fraction."""
 
 
 class GaussianEnsemble(nn.Module):

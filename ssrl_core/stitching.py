@@ -28,37 +28,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from ssrl_core.dynamics import DynamicsConfig, GaussianEnsemble, credible, train_ensemble
+from ssrl_core.config import MBTSConfig
+from ssrl_core.dynamics import GaussianEnsemble, credible, train_ensemble
+
 from ssrl_core.networks import EnsembleMLP, mlp, soft_update
 from ssrl_core.selection import Trajectory
-
-
-@dataclass(frozen=True)
-class MBTSConfig:
-    """Budgets and sizes of the stitching models and of the stitching itself."""
-
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
-    """Forward ensemble settings."""
-    value_updates: int = 20_000
-    """TD(0) updates of V."""
-    value_hidden: tuple[int, ...] = (256, 256)
-    """Hidden sizes of V."""
-    cvae_updates: int = 20_000
-    """Updates of the inverse-dynamics CVAE (lr 1e-4, batch 100)."""
-    cvae_hidden: int = 750
-    """Hidden width of the CVAE (REFERENCE: 750; 128 for small data)."""
-    gan_updates: int = 10_000
-    """Generator updates of the reward WGAN (5 critic updates each)."""
-    gan_hidden: int = 512
-    """Hidden width of generator and critic."""
-    neighbours: int = 10
-    """Candidate next states per transition (exact nearest neighbours, normalised states)."""
-    iterations: int = 10
-    """Stitching passes over the dataset."""
-    improvement: float = 0.1
-    """Relative return gain a stitched trajectory needs to replace its original."""
-    gamma: float = 0.99
-    """Discount of V."""
 
 
 class InverseCVAE(nn.Module):

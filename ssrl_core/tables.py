@@ -29,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
+
 from ssrl_core.metrics import plot_method_curves
 
 log = logging.getLogger(__name__)

@@ -13,31 +13,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from ssrl_core.config import TD3BCConfig
 from ssrl_core.networks import EnsembleMLP, mlp, soft_update
-
-
-@dataclass(frozen=True)
-class TD3BCConfig:
-    """TD3+BC hyperparameters."""
-
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden sizes of actor and critics."""
-    actor_lr: float = 3e-4
-    """Actor learning rate."""
-    critic_lr: float = 3e-4
-    """Critic learning rate."""
-    gamma: float = 0.99
-    """Discount."""
-    tau: float = 0.005
-    """Target smoothing coefficient."""
-    policy_noise: float = 0.2
-    """Std of target policy noise."""
-    noise_clip: float = 0.5
-    """Clip of target policy noise."""
-    policy_freq: int = 2
-    """Actor (and target) update every this many critic updates."""
-    alpha: float = 2.5
-    """Weight α of the Q term: λ = α / mean|Q|."""
 
 
 @dataclass(frozen=True)

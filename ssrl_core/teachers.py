@@ -23,11 +23,12 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from ssrl_core.config import TD3BCConfig
 from ssrl_core.data import TransitionArrays
 from ssrl_core.evaluate import episode_returns
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.tasks import TaskSpec
-from ssrl_core.td3bc import TD3BC, TD3BCConfig
+from ssrl_core.td3bc import TD3BC
 
 log = logging.getLogger(__name__)
 

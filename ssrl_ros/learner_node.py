@@ -25,7 +25,9 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
+
 from ssrl_ros.qos import LATCHED, SENSOR
 from ssrl_ros.runtime import declare_parameters, run_node
 

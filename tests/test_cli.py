@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 from ssrl_core.cli import main
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
 from tests.learner.synthetic import write_task_folder
 
 
@@ -43,7 +44,7 @@ def test_table_rows_must_exist(tmp_path, capsys):
 def test_every_help_shows_the_true_defaults(capsys):
     import pytest
 
-    from ssrl_core.collect import CollectConfig
+    from ssrl_core.config import CollectConfig
 
     for command in ("collect", "learn", "table", "evaluate", "inspect"):
         with pytest.raises(SystemExit) as done:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ssrl_core.bag import iter_transitions, read_info, read_transitions
-from ssrl_core.collect import CollectConfig, bag_path, collect, medium_slice
+from ssrl_core.collect import bag_path, collect, medium_slice
+from ssrl_core.config import CollectConfig
 from ssrl_core.tasks import TaskSequence
 
 

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from ssrl_core.baselines.base import BaselineConfig, ContinualMethod, TaskContext
+from ssrl_core.baselines.base import ContinualMethod, TaskContext
+
 from ssrl_core.baselines.cril import CRIL
 from ssrl_core.baselines.ewc import EWC
 from ssrl_core.baselines.generative import DGR
 from ssrl_core.baselines.packnet import PackNet
 from ssrl_core.baselines.replay import SSRL, SSRLNoMBTS, SSRLNoPCA, VanillaER
 from ssrl_core.baselines.tdgr import TDGR
+from ssrl_core.config import BaselineConfig
 
 SEQUENTIAL = {cls.name: cls for cls in (SSRL, ContinualMethod, EWC, PackNet, DGR, TDGR, CRIL, VanillaER, SSRLNoPCA, SSRLNoMBTS)}
 """Methods that learn the tasks one after another (Multitask is the loop's joint mode)."""

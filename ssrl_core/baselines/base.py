@@ -15,36 +15,6 @@ from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory
 
 
-@dataclass(frozen=True)
-class BaselineConfig:
-    """Settings of the baselines (REFERENCE.md defaults where it has them)."""
-
-    ewc_lambda: float = 1e4
-    """EWC penalty coefficient (Continual World uses about 1e4)."""
-    ewc_samples: int = 256
-    """States of the task whose squared per-sample gradients estimate the Fisher information."""
-    packnet_retrain_fraction: float = 0.1
-    """PackNet: retraining updates after pruning, as a fraction of the phase-1 updates."""
-    generator_updates: int = 2000
-    """Updates of each generative-replay model (VAE, diffusion, dynamics)."""
-    generator_hidden: int = 256
-    """Hidden width of the generative models."""
-    generated_pool: int = 4096
-    """Generated states per earlier task, drawn once when a task starts."""
-    dgr_ratio: float = 0.85
-    """DGR: weight r of the generated replay in (1 - r)·L_new + r·L_replay."""
-    tdgr_ratio: float = 0.9
-    """t-DGR: the same weight."""
-    cril_ratio: float = 0.85
-    """CRIL: the same weight."""
-    tdgr_horizon: int = 16
-    """t-DGR: steps per generated trajectory segment."""
-    diffusion_steps: int = 50
-    """t-DGR: denoising steps."""
-    cril_rollout: int = 10
-    """CRIL: steps of each model rollout from a generated start state."""
-
-
 @dataclass
 class TaskContext:
     """What a hook may use about the task being learned."""

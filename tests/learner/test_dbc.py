@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ssrl_core.checkpoint import load_checkpoint
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
 from ssrl_core.policy import MultiHeadPolicy
 from tests.learner.synthetic import write_task_folder
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from ssrl_core.checkpoint import load_checkpoint
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
 from ssrl_core.policy import MultiHeadPolicy
 
 BAGS = Path(__file__).resolve().parents[2] / "bags" / "cheetah-vel" / "mr"

@@ -10,7 +10,8 @@ import torch
 
 from ssrl_core.baselines import SEQUENTIAL, make_method
 from ssrl_core.checkpoint import load_checkpoint
-from ssrl_core.continual import METHODS, ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig, METHODS
+from ssrl_core.continual import ContinualLearner
 from ssrl_core.policy import MultiHeadPolicy
 from tests.learner.synthetic import write_task_folder
 

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from ssrl_core.dynamics import DynamicsConfig, credible
+from ssrl_core.config import DynamicsConfig, MBTSConfig
+from ssrl_core.dynamics import credible
+
 from ssrl_core.selection import Trajectory
-from ssrl_core.stitching import MBTSConfig, MBTSModels, stitch, train_mbts
+from ssrl_core.stitching import MBTSModels, stitch, train_mbts
 
 
 def _traj(rng, points, rewards) -> Trajectory:

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import torch
 
+from ssrl_core.config import TD3BCConfig
 from ssrl_core.networks import Normalizer
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.td3bc import TD3BC, TD3BCConfig
+from ssrl_core.td3bc import TD3BC
 
 
 def test_actions_approach_data_where_q_is_flat():

@@ -10,7 +10,8 @@ import torch
 
 from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
-from ssrl_core.continual import ContinualLearner, LearnConfig, ReplayBatches
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner, ReplayBatches
 from ssrl_core.networks import Normalizer
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.teachers import load_or_train, teacher_key

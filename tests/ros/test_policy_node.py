@@ -17,7 +17,8 @@ from std_srvs.srv import Trigger
 
 from ssrl_core.bag import iter_transitions
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
-from ssrl_core.continual import ContinualLearner, LearnConfig
+from ssrl_core.config import LearnConfig
+from ssrl_core.continual import ContinualLearner
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import sample_sequence
 from ssrl_ros.messages import transition_from_msg
