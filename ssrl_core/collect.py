@@ -6,8 +6,12 @@ first ``learning_starts`` steps are uniform random (the warm-up). Every
 When the run is over (:func:`medium_slice`):
 
     reference R_ref   = the best evaluation the run reached (a return a policy achieved),
-    medium threshold  = R_random + (R_ref - R_random) * medium_fraction   (1/3),
+    base R_0          = R_random, or max(R_random, R_zero) with ``medium_base="floor"``,
+    medium threshold  = R_0 + (R_ref - R_0) * medium_fraction   (1/3),
     t_m               = the step of the first evaluation at or above the threshold,
+
+A run whose reference does not beat R_0 has no medium policy, and its task is refused
+(a larger ``sac_steps`` is needed).
 
 * **M-R** (medium-replay) = every transition of the run from its first step to
   ``max(t_m, mr_floor)`` (the online buffer until the policy first reached medium, never
@@ -59,7 +63,7 @@ class MediumSlice:
     reference: float
     """R_ref: the best evaluation return of the run."""
     threshold: float
-    """R_random + (R_ref - R_random) * medium_fraction."""
+    """R_0 + (R_ref - R_0) * medium_fraction."""
     medium_step: int
     """t_m: step of the first evaluation at or above the threshold."""
     medium_return: float
@@ -68,12 +72,15 @@ class MediumSlice:
     """M-R holds the run's transitions [0, mr_end) = [0, max(t_m, floor))."""
 
 
-def medium_slice(evals: list[tuple[int, float]], random_return: float, fraction: float, floor: int) -> MediumSlice:
-    """The medium rule on a run's ``(step, return)`` evaluations, in step order."""
+def medium_slice(evals: list[tuple[int, float]], base_return: float, fraction: float, floor: int) -> MediumSlice:
+    """The medium rule on a run's ``(step, return)`` evaluations, in step order; ``base_return`` is R_0."""
     if not evals:
         raise ValueError("a run without evaluations has no medium policy")
     reference = max(r for _, r in evals)
-    threshold = random_return + (reference - random_return) * fraction
+    if reference <= base_return:
+        raise ValueError(f"the best SAC evaluation ({reference:.1f}) does not beat the medium base ({base_return:.1f}): "
+                         "no medium policy; raise sac_steps")
+    threshold = base_return + (reference - base_return) * fraction
     step, ret = next((s, r) for s, r in evals if r >= threshold)
     return MediumSlice(reference, threshold, step, ret, max(step, floor))
 
@@ -181,7 +188,12 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder left in the temp directory
     model.learn(total_timesteps=cfg.sac_steps, callback=_Evaluate())
     sac_wall = time.time() - start
-    sl = medium_slice(evals, random_return, cfg.medium_fraction, cfg.mr_floor)
+    zero_return = float(np.mean(zero_returns))
+    base = max(random_return, zero_return) if cfg.medium_base == "floor" else random_return
+    try:
+        sl = medium_slice(evals, base, cfg.medium_fraction, cfg.mr_floor)
+    except ValueError as exc:
+        raise ValueError(f"{task.name}: {exc}") from None
     mr_steps = env.steps[: sl.mr_end]
 
     model.policy.actor_state = snapshots[sl.medium_step]
@@ -193,7 +205,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
             obs, _ = m_env.reset()
 
     record = {
-        "task": task.name, "random_return": random_return, "zero_return": float(np.mean(zero_returns)),
+        "task": task.name, "random_return": random_return, "zero_return": zero_return, "medium_base": base,
         "reference_return": sl.reference, "medium_threshold": sl.threshold, "medium_step": sl.medium_step,
         "medium_policy_return": sl.medium_return, "evaluations": evals, "sac_steps": cfg.sac_steps,
         "sac_wall_s": round(sac_wall, 1), "warmup_share_mr": cfg.learning_starts / len(mr_steps),
@@ -224,7 +236,9 @@ def _done(cfg: CollectConfig, out: str | Path, task: TaskSpec) -> bool:
         return False
     for p in paths:
         recorded = json.loads(read_info(p).dataset.get("collector", "{}"))
-        if recorded != dataclasses.asdict(cfg):
+        # a setting added after the file was written counts as its default, the value it had before it existed
+        added = {k: v for k, v in dataclasses.asdict(CollectConfig(family=cfg.family)).items() if k not in recorded}
+        if {**added, **recorded} != dataclasses.asdict(cfg):
             raise ValueError(f"{p} was collected with other settings {recorded}; choose another output folder")
     return True
 

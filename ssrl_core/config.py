@@ -25,9 +25,12 @@ BENCH_TEACHER_STEPS = 30_000
 """Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
 BENCH_STEPS = 10_000
 """π updates per task at bench scale."""
-BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 120_000}
+BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 300_000}
 """SAC budget per task at bench scale (40k steps left cheetah-vel's fast targets near standing
-still; bags/README.md gives what each budget reached)."""
+still; 120k left ant-dir-0's best evaluation, 928, below standing still, 993; bags/README.md
+gives what each budget reached)."""
+BENCH_MEDIUM_BASE = {"cheetah-vel": "random", "walker-dir": "random", "ant-dir": "floor"}
+"""Medium base per family at bench scale (ant-dir: standing still is the floor to beat)."""
 
 
 @dataclass(frozen=True)
@@ -274,7 +277,10 @@ class CollectConfig:
     max_episode_steps: int = 1_000
     """Episode horizon."""
     medium_fraction: float = 1.0 / 3.0
-    """Fraction of the way from uniform random to the reference that defines medium."""
+    """Fraction of the way from the medium base to the reference that defines medium."""
+    medium_base: str = "random"
+    """What medium counts from: random = R_random (D4RL's convention); floor = max(R_random, R_zero), the better
+    do-nothing floor (ant-dir: standing still earns the survival bonus, 993 against 3 for uniform-random actions)."""
     float32: bool = True
     """Store transitions as ``std_msgs/Float32MultiArray`` (half the size of float64)."""
 
@@ -284,7 +290,7 @@ class CollectConfig:
         presets = {
             "smoke": dict(sac_steps=600, learning_starts=40, eval_interval=200, eval_episodes=1, mr_floor=400,
                           m_transitions=200, max_episode_steps=100),
-            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)]),
+            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)], medium_base=BENCH_MEDIUM_BASE[family]),
             "paper": dict(sac_steps=1_000_000, learning_starts=10_000, eval_interval=10_000, mr_floor=200_000,
                           m_transitions=100_000),
         }
@@ -303,6 +309,8 @@ class CollectConfig:
             raise ValueError(f"mr_floor {self.mr_floor} exceeds the SAC budget sac_steps {self.sac_steps}")
         if self.learning_starts > 0.1 * self.mr_floor:
             raise ValueError(f"learning_starts {self.learning_starts} is more than 10 % of mr_floor {self.mr_floor}")
+        if self.medium_base not in ("random", "floor"):
+            raise ValueError(f"medium_base must be random or floor, got {self.medium_base!r}")
         if not 0.0 < self.medium_fraction <= 1.0:
             raise ValueError(f"medium_fraction must be in (0, 1], got {self.medium_fraction}")
         return self

@@ -15,7 +15,7 @@ from ssrl_core.tasks import TaskSequence
 
 def test_medium_rule_reference_threshold_and_floor():
     evals = [(200, -90.0), (400, -40.0), (600, -10.0), (800, -25.0)]
-    sl = medium_slice(evals, random_return=-100.0, fraction=1 / 3, floor=300)
+    sl = medium_slice(evals, base_return=-100.0, fraction=1 / 3, floor=300)
     assert sl.reference == -10.0, "the reference is the best evaluation the run reached"
     assert sl.threshold == pytest.approx(-100.0 + 90.0 / 3)
     assert (sl.medium_step, sl.medium_return) == (400, -40.0), "the first evaluation at or above the threshold"
@@ -24,6 +24,14 @@ def test_medium_rule_reference_threshold_and_floor():
     assert medium_slice(evals, -100.0, 1.0, floor=100).medium_step == 600
     with pytest.raises(ValueError, match="without evaluations"):
         medium_slice([], -100.0, 1 / 3, 10)
+    # Counting from the better do-nothing floor (ant-dir: standing still), a run that never beats it has no medium.
+    assert medium_slice(evals, -70.0, 1 / 3, floor=100).threshold == pytest.approx(-70.0 + 60.0 / 3)
+    with pytest.raises(ValueError, match=r"best SAC evaluation \(-10.0\) does not beat the medium base \(-5.0\)"):
+        medium_slice(evals, -5.0, 1 / 3, floor=100)
+    assert CollectConfig.for_scale("bench", "ant-dir").medium_base == "floor"
+    assert CollectConfig.for_scale("bench", "cheetah-vel").medium_base == "random"
+    with pytest.raises(ValueError, match="medium_base"):
+        CollectConfig.for_scale("smoke", medium_base="zero").validate()
 
 
 @pytest.mark.slow
@@ -45,7 +53,8 @@ def test_collect_smoke_slices_one_run_and_resumes(tmp_path, monkeypatch):
     # The medium rule, re-derived from what the file records.
     evals = [tuple(e) for e in stored["evaluations"]]
     assert [s for s, _ in evals] == list(range(cfg.eval_interval, cfg.sac_steps + 1, cfg.eval_interval))
-    sl = medium_slice(evals, stored["random_return"], cfg.medium_fraction, cfg.mr_floor)
+    assert stored["medium_base"] == stored["random_return"], "cheetah-vel counts medium from uniform random"
+    sl = medium_slice(evals, stored["medium_base"], cfg.medium_fraction, cfg.mr_floor)
     assert (sl.reference, sl.threshold, sl.medium_step) == (stored["reference_return"], stored["medium_threshold"], stored["medium_step"])
     assert len(arrays) == sl.mr_end == max(sl.medium_step, cfg.mr_floor) >= cfg.mr_floor
     assert stored["warmup_share_mr"] == cfg.learning_starts / len(arrays) <= 0.1
