@@ -86,11 +86,11 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
+    from ssrl_core.config import LearnConfig, default_run_dir
     from ssrl_core.continual import ContinualLearner
-    from ssrl_core.config import LearnConfig
 
     cfg = LearnConfig.for_scale(args.scale, **_overrides(args, LearnConfig)).validate()
-    out = args.out or f"runs/{Path(args.bags).parent.name}-{Path(args.bags).name}-{cfg.method}-{args.scale}-seed{cfg.seed}"
+    out = args.out or default_run_dir(args.bags, cfg.method, args.scale, cfg.seed)
     results = ContinualLearner(args.bags, out, cfg).run()
     if results.get("stopped"):
         return 1

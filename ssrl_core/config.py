@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ssrl_core.tasks import check_family
@@ -314,3 +315,9 @@ class CollectConfig:
         if not 0.0 < self.medium_fraction <= 1.0:
             raise ValueError(f"medium_fraction must be in (0, 1], got {self.medium_fraction}")
         return self
+
+
+def default_run_dir(bags: str | Path, method: str, scale: str, seed: int) -> str:
+    """Where a run goes unless told: ``runs/<family>-<quality>-<method>-<scale>-seed<seed>`` (``ssrl learn``, learner_node)."""
+    bags = Path(bags)
+    return f"runs/{bags.parent.name}-{bags.name}-{method}-{scale}-seed{seed}"

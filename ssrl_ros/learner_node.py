@@ -25,7 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ssrl_core.config import LearnConfig
+from ssrl_core.config import LearnConfig, default_run_dir
 from ssrl_core.continual import ContinualLearner
 
 from ssrl_ros.qos import LATCHED, SENSOR
@@ -38,7 +38,7 @@ PARAMETERS = {
     "seed": (0, "seed of the run"),
     "steps": (0, "phase-1 updates per task (0: the scale's default)"),
     "lambda_r": (-1.0, "weight of the replay term of Eq. 13 (negative: the scale's default)"),
-    "run_dir": ("", "where checkpoints and results go (default runs/<method>-<scale>-seed<seed>)"),
+    "run_dir": ("", "where checkpoints and results go (default runs/<family>-<quality>-<method>-<scale>-seed<seed>, as ssrl learn)"),
     "autostart": (True, "start training at once; otherwise wait for ~/start"),
 }
 
@@ -60,7 +60,7 @@ class LearnerNode(Node):
         super().__init__("learner_node")
         p = declare_parameters(self, PARAMETERS)
         cfg = learn_config(p)
-        run_dir = p["run_dir"] or f"runs/{cfg.method}-{p['scale']}-seed{cfg.seed}"
+        run_dir = p["run_dir"] or default_run_dir(p["bags"], cfg.method, p["scale"], cfg.seed)
         self._stop = threading.Event()
         self.learner = ContinualLearner(p["bags"], run_dir, cfg, on_event=self._on_event, should_stop=self._stop.is_set,
                                         progress=False)
