@@ -60,7 +60,7 @@ class TD3BCConfig:
 
 @dataclass(frozen=True)
 class DynamicsConfig:
-    """Ensemble settings (REFERENCE.md: 7 members, 4×200, 5 elites, lr 3e-4, batch 256)."""
+    """Ensemble settings (the MBTS code: 7 members, 4×200, 5 elites, lr 3e-4, batch 256)."""
 
     members: int = 7
     """Ensemble members trained."""
@@ -95,7 +95,7 @@ class MBTSConfig:
     cvae_updates: int = 20_000
     """Updates of the inverse-dynamics CVAE (lr 1e-4, batch 100)."""
     cvae_hidden: int = 750
-    """Hidden width of the CVAE (REFERENCE: 750; 128 for small data)."""
+    """Hidden width of the CVAE (the MBTS code: 750; 128 for small data)."""
     gan_updates: int = 10_000
     """Generator updates of the reward WGAN (5 critic updates each)."""
     gan_hidden: int = 512
@@ -112,7 +112,7 @@ class MBTSConfig:
 
 @dataclass(frozen=True)
 class BaselineConfig:
-    """Settings of the baselines (REFERENCE.md defaults where it has them)."""
+    """Settings of the baselines (the defaults of their public code where it has them)."""
 
     ewc_lambda: float = 1e4
     """EWC penalty coefficient (Continual World uses about 1e4)."""

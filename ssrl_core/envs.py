@@ -2,7 +2,7 @@
 
 :class:`TaskEnv` wraps Gymnasium's raw ``HalfCheetahEnv``, ``AntEnv`` and ``Walker2dEnv``
 (v5) and recomputes the reward of the active :class:`~ssrl_core.tasks.TaskSpec`
-(REFERENCE.md, MACAW/OER definitions). Reward terms are returned in ``info``.
+(MACAW/OER definitions; README, *Task families*). Reward terms are returned in ``info``.
 Episodes are truncated at ``max_episode_steps`` (1000 by default, as OER's scorer).
 Actions are clipped to the action space before they reach the physics.
 """

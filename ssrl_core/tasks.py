@@ -171,7 +171,7 @@ class TaskSequence:
 def sample_sequence(family: str, seed: int, n_tasks: int = 5) -> TaskSequence:
     """Draw ``n_tasks`` distinct tasks of ``family`` from ``seed``.
 
-    Ant-dir goals ~ U[0, 2π); cheetah-vel targets ~ U[0, 3] m/s (REFERENCE: MACAW/OER);
+    Ant-dir goals ~ U[0, 2π); cheetah-vel targets ~ U[0, 3] m/s (MACAW/OER);
     walker-dir multipliers ``base ** U(-3, 3)`` per model element (OER's rand_param_envs).
     """
     check_family(family)

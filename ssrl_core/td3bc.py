@@ -1,7 +1,7 @@
 """TD3+BC (Fujimoto & Gu, 2021): the per-task teacher μ_i with twin critics Q_i.
 
 Actor loss ``-λ·Q(s, μ(s)) + (μ(s) - a)²`` with ``λ = α / mean|Q|`` (α = 2.5); critics
-by clipped double-Q with target policy smoothing; defaults of REFERENCE.md. The twin
+by clipped double-Q with target policy smoothing; defaults of the TD3+BC code OER uses. The twin
 critics are one batched :class:`~ssrl_core.networks.EnsembleMLP`.
 """
 
