@@ -3,82 +3,22 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import sys
 from pathlib import Path
 
 from ssrl_core.bag import BagError
-
-
-SCALES = ("smoke", "bench", "paper")
-
-
-def _scale_defaults(cls: type, name: str) -> str:
-    """The true default of one field under each scale, e.g. ``bench 10000 (smoke 120, paper 1000000)``.
-
-    A collection budget that differs per family (``sac_steps`` at bench) is listed per family."""
-    from ssrl_core.tasks import FAMILIES
-
-    def at(scale: str, **kw: str) -> str:
-        value = getattr(cls.for_scale(scale, **kw), name)
-        if isinstance(value, tuple):
-            return ",".join(map(str, value))
-        return f"{value:g}" if isinstance(value, float) else str(value)
-
-    per_family = "family" in {f.name for f in dataclasses.fields(cls)}
-    shown = {}
-    for scale in SCALES:
-        if per_family and name != "family":
-            values = {family: at(scale, family=family) for family in FAMILIES}
-            shown[scale] = (next(iter(values.values())) if len(set(values.values())) == 1
-                            else ", ".join(f"{f} {v}" for f, v in values.items()))
-        else:
-            shown[scale] = at(scale)
-    if len(set(shown.values())) == 1:
-        return shown["bench"]
-    return f"bench {shown['bench']} (smoke {shown['smoke']}, paper {shown['paper']})"
-
-
-def _bool(text: str) -> bool:
-    """``true``/``false`` (also 1/0, yes/no) for a boolean config field."""
-    if text.lower() in ("1", "true", "yes"):
-        return True
-    if text.lower() in ("0", "false", "no"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-
-
-def _add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
-    """One ``--flag`` per dataclass field: its docstring as help, and its default under each ``--scale``."""
-    import ast
-    import inspect
-
-    docs: dict[str, str] = {}
-    body = ast.parse(inspect.getsource(cls)).body[0].body  # type: ignore[attr-defined]
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = " ".join(str(nxt.value.value).split())  # type: ignore[union-attr]
-    for f in dataclasses.fields(cls):
-        if f.name in skip:
-            continue
-        kind = {"int": int, "float": float, "str": str, "bool": _bool}.get(str(f.type), str)
-        text = f"{docs.get(f.name, '')} (default: {_scale_defaults(cls, f.name)})".replace("%", "%%")
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None, help=text)
-
-
-def _overrides(args: argparse.Namespace, cls: type) -> dict:
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if getattr(args, f.name, None) is not None}
+from ssrl_core.flags import SCALES, add_config_args, apply, overrides
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
     from ssrl_core.collect import collect
     from ssrl_core.config import CollectConfig
 
-    overrides = _overrides(args, CollectConfig)
-    families = overrides.pop("family", "cheetah-vel").split(",")
-    cfgs = [CollectConfig.for_scale(args.scale, family, **overrides).validate() for family in families]
+    changes = overrides(args, CollectConfig)
+    families = changes.pop("family", "cheetah-vel").split(",")
+    cfgs = [apply(CollectConfig.for_scale(args.scale, family), changes).validate() for family in families]
     only = tuple(int(x) for x in args.tasks.split(",")) if args.tasks else None
     records = collect(cfgs, args.out, jobs=args.jobs, only=only)
     print(json.dumps(records, indent=2))
@@ -89,7 +29,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     from ssrl_core.config import LearnConfig, default_run_dir
     from ssrl_core.continual import ContinualLearner
 
-    cfg = LearnConfig.for_scale(args.scale, **_overrides(args, LearnConfig)).validate()
+    cfg = apply(LearnConfig.for_scale(args.scale), overrides(args, LearnConfig)).validate()
     out = args.out or default_run_dir(args.bags, cfg.method, args.scale, cfg.seed)
     results = ContinualLearner(args.bags, out, cfg).run()
     if results.get("stopped"):
@@ -223,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--jobs", type=int, default=2, help="tasks collected in parallel, one process each (default: 2)")
     p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
-    _add_config_args(p, CollectConfig)
+    add_config_args(p, CollectConfig)
     p.set_defaults(func=_cmd_collect)
     from ssrl_core.config import LearnConfig
 
@@ -231,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset (default: bench)")
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
-    _add_config_args(p, LearnConfig, skip=("teacher", "mbts", "baselines", "policy_hidden"))
+    add_config_args(p, LearnConfig)
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
     p.add_argument("--table", default="methods",

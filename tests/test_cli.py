@@ -60,7 +60,7 @@ def test_every_help_shows_the_true_defaults(capsys):
 
 
 def test_boolean_settings_parse_true_and_false(capsys):
-    from ssrl_core.cli import _bool
+    from ssrl_core.flags import parse_bool as _bool
 
     assert _bool("false") is False and _bool("True") is True
     import pytest
@@ -117,3 +117,23 @@ def test_foreign_files_and_bad_metadata_get_one_line_naming_them(tmp_path, capsy
             assert str(exc).startswith(f"{tmp_path / name}: {words}"), exc
         else:
             raise AssertionError(f"{name} was accepted")
+
+
+def test_nested_settings_have_flags_that_reach_the_run(tmp_path):
+    import argparse
+
+    from ssrl_core.config import LearnConfig as Config
+    from ssrl_core.flags import add_config_args, apply, overrides
+
+    parser = argparse.ArgumentParser()
+    add_config_args(parser, Config)
+    args = parser.parse_args(["--mbts.dynamics.members", "4", "--teacher.alpha", "1.5", "--policy-hidden", "32,16",
+                              "--steps", "7"])
+    cfg = apply(Config.for_scale("smoke"), overrides(args, Config)).validate()
+    assert (cfg.mbts.dynamics.members, cfg.teacher.alpha, cfg.policy_hidden, cfg.steps) == (4, 1.5, (32, 16), 7)
+    assert cfg.mbts.dynamics.elites == Config.for_scale("smoke").mbts.dynamics.elites, "the rest keeps the scale's values"
+    bags = write_task_folder(tmp_path / "bags", n_tasks=1, episodes=1, length=20)
+    assert main(["learn", "--bags", str(bags), "--scale", "smoke", "--method", "finetune", "--steps", "5",
+                 "--teacher.hidden", "8,8", "--out", str(tmp_path / "run")]) == 0
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())["config"]
+    assert saved["teacher"]["hidden"] == [8, 8] and saved["steps"] == 5
