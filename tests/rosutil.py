@@ -37,13 +37,7 @@ def stop(proc: subprocess.Popen, timeout: float = 15.0, sig: int = signal.SIGINT
     """Signal a node process (Ctrl-C unless ``sig``), wait for it, and return its output."""
     if proc.poll() is None:
         proc.send_signal(sig)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
-        raise AssertionError(f"process did not exit on {signal.Signals(sig).name}:\n{out}")
-    return out
+    return wait_exit(proc, timeout, f"on {signal.Signals(sig).name}")
 
 
 class RecorderWatch:
@@ -64,12 +58,12 @@ class RecorderWatch:
         return self.counts.get(topic, 0)
 
 
-def wait_exit(proc: subprocess.Popen, timeout: float = 60.0) -> str:
-    """Wait for a node process that is expected to end by itself; its output."""
+def wait_exit(proc: subprocess.Popen, timeout: float = 60.0, what: str = "by itself") -> str:
+    """Wait for a node process to end (by itself unless told ``what``); its output. Killed after ``timeout`` s."""
     try:
         out, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
         out, _ = proc.communicate()
-        raise AssertionError(f"process did not exit by itself within {timeout:.0f} s:\n{out}")
+        raise AssertionError(f"process did not exit {what} within {timeout:.0f} s:\n{out}")
     return out
