@@ -1,4 +1,4 @@
-"""The ``ssrl`` command line: ``collect``, ``learn``, ``table``, ``evaluate``, ``inspect``, ``repair``."""
+"""The ``ssrl`` command line: ``collect``, ``learn``, ``table``, ``evaluate``, ``inspect``, ``dataset``, ``repair``."""
 
 from __future__ import annotations
 
@@ -142,6 +142,21 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return status
 
 
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from ssrl_core.dataset import build_dataset
+
+    report = build_dataset(args.recordings, args.out, args.quality, args.min_transitions, args.renumber)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"{args.out}: {report['family']}, {len(report['tasks'])} task(s) from {len(report['recordings'])} recording(s)")
+    print("| task | recorded as | transitions | episodes | return mean | min | max |\n|---|---|---:|---:|---:|---:|---:|")
+    for name, t in report["tasks"].items():
+        print(f"| {name} | {t['recorded_as']} | {t['transitions']} | {t['episodes']} | {t['return_mean']:.1f} | "
+              f"{t['return_min']:.1f} | {t['return_max']:.1f} |")
+    return 0
+
+
 def _cmd_repair(args: argparse.Namespace) -> int:
     from ssrl_core.repair import repair
 
@@ -200,6 +215,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("bags", nargs="+", help="MCAP files")
     p.add_argument("--markdown", action="store_true", help="one Markdown table row per file")
     p.set_defaults(func=_cmd_inspect)
+    from ssrl_core.dataset import MIN_TRANSITIONS
+
+    p = sub.add_parser("dataset", help="build a dataset folder (task-<i>.mcap) from recordings of the robot's loop")
+    p.add_argument("recordings", nargs="+", help="recorder_node MCAP files (any tasks, switches and restarts)")
+    p.add_argument("--out", required=True, help="the dataset folder to create (it must not hold a dataset yet)")
+    p.add_argument("--quality", default="recorded", help="quality tag stored in the files (default: recorded)")
+    p.add_argument("--min-transitions", type=int, default=MIN_TRANSITIONS,
+                   help=f"fewest transitions of a task worth learning from (default: {MIN_TRANSITIONS})")
+    p.add_argument("--renumber", action="store_true",
+                   help="make the recorded tasks 0..k-1 of a new sequence, in the order they were met (default: keep "
+                        "their indices, which must then be 0..k-1)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_cmd_dataset)
     p = sub.add_parser("repair", help="turn an unfinished (.part) or cut-off recording into a valid file of its complete "
                                       "chunks; the original is kept")
     p.add_argument("file", help="the damaged MCAP file")

@@ -124,6 +124,15 @@ def test_lockstep_switch_record_and_read_back(colcon_install, ros_env, client, t
     # The project's reader gives the same transitions, and the recorder stored the sequence.
     read = list(iter_transitions(bag))
     assert all(np.array_equal(a.next_obs, b.next_obs) for a, b in zip(read, transitions)) and len(read) == len(transitions)
+    # The recording, with its two switches, becomes a dataset folder the learner reads.
+    from ssrl_core.bag import load_task_folder
+    from ssrl_core.dataset import build_dataset
+
+    report = build_dataset([bag], tmp_path / "data", min_transitions=5, renumber=True)
+    assert [t["recorded_as"] for t in report["tasks"].values()] == ["cheetah-vel-0", "cheetah-vel-3", "cheetah-vel-1"]
+    assert [t["transitions"] for t in report["tasks"].values()] == [50, 20, 5]
+    seq, data = load_task_folder(tmp_path / "data")
+    assert [len(d) for d in data] == [50, 20, 5] and seq[1].params == sample_sequence("cheetah-vel", 0)[3].params
 
 
 def test_follower_sim_tracks_active_task(colcon_install, ros_env, client):
