@@ -63,6 +63,18 @@ def _read(path: Path, episode_offset: int) -> tuple[TaskSequence, list[list[Tran
     return seq, episodes, info.dataset
 
 
+def _driver(meta: dict[str, str]) -> list[Any]:
+    """Who drove the robot in a recording: the checkpoints policy_node announced ([] = external)."""
+    text = meta.get("driver", "external")
+    if text == "external":
+        return []
+    try:
+        found = json.loads(text)
+    except ValueError:
+        return [text]
+    return found if isinstance(found, list) else [found]
+
+
 def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = "recorded",
                   min_transitions: int = MIN_TRANSITIONS, renumber: bool = False) -> dict[str, Any]:
     """Split ``recordings`` by task into ``<out>/task-<i>.mcap``; a report per task.
@@ -82,7 +94,8 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
     sequence: TaskSequence | None = None
     by_task: dict[int, list[list[Transition]]] = {}
     first_seen: list[int] = []
-    drivers, provenance = set(), []
+    drivers: list[Any] = []
+    provenance: list[dict[str, Any]] = []
     n_episodes = 0
     for path in paths:
         seq, episodes, meta = _read(path, n_episodes)
@@ -98,8 +111,9 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
                 by_task[task] = []
                 first_seen.append(task)
             by_task[task].append(ep)
-        drivers.add(meta.get("driver", "external"))
-        provenance.append({"recording": str(path), "sha256": _sha256(path), "driver": meta.get("driver", "external")})
+        driver = _driver(meta)
+        drivers += [d for d in driver if d not in drivers]
+        provenance.append({"recording": str(path), "sha256": _sha256(path), "driver": driver or "external"})
     assert sequence is not None
     for task in first_seen:
         n = sum(len(ep) for ep in by_task[task])
@@ -124,7 +138,7 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
         recorded_name = sequence.find(task).name
         meta = {"family": sequence.family, "task": json.dumps(spec.to_dict()), "sequence": out_seq.to_json(),
                 "quality": quality, "recorded_task": recorded_name, "provenance": json.dumps(provenance),
-                "driver": ",".join(sorted(drivers))}
+                "driver": json.dumps(drivers) if drivers else "external"}
         writer = BagWriter(targets[new_index], meta)
         steps = [replace(t, task=new_index) for ep in by_task[task] for t in ep]
         try:

@@ -9,6 +9,8 @@ Services:
   ``switch_task``  lifecycle_msgs/srv/ChangeState  transition.id = task index or transition.label = task name
   ``~/reload``     std_srvs/srv/Trigger            start loading the ``checkpoint`` file (or the last announced one)
   out ``~/reload_result`` std_msgs/String (latched)   outcome of each load: JSON {path, success, message}
+  out ``serving_checkpoint`` std_msgs/String (latched) the checkpoint now acting: JSON {path, sha256, heads};
+                                                   recorder_node stores it as the recording's driver
 
 Inference is a NumPy forward pass (no autograd) on the executor thread; an observation
 of another task than the active head (sent before the simulator followed a switch) is
@@ -25,6 +27,7 @@ import json
 import sys
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -57,6 +60,7 @@ class LoadedPolicy:
     policy: MultiHeadPolicy
     sequence: TaskSequence
     heads: dict[int, Callable[[np.ndarray], np.ndarray]]
+    sha256: str
 
     @staticmethod
     def load(path: str) -> "LoadedPolicy":
@@ -69,7 +73,10 @@ class LoadedPolicy:
             raise ValueError(f"{path}: malformed checkpoint: {type(exc).__name__}: {exc}") from None
         if not policy.tasks:
             raise ValueError(f"{path} holds no policy head")
-        return LoadedPolicy(str(path), policy, sequence, {t: policy.numpy_head(t) for t in policy.tasks})
+        import hashlib
+
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        return LoadedPolicy(str(path), policy, sequence, {t: policy.numpy_head(t) for t in policy.tasks}, digest)
 
 
 class PolicyNode(Node):
@@ -87,6 +94,7 @@ class PolicyNode(Node):
         self.allow_other_sequence = bool(p["allow_other_sequence"])
         self.pub_action = self.create_publisher(Float64MultiArray, "action", STREAM)
         self.pub_reload = self.create_publisher(String, "~/reload_result", LATCHED)
+        self.pub_serving = self.create_publisher(String, "serving_checkpoint", LATCHED)
         self.create_subscription(Float64MultiArray, "observation", self._on_observation, LATCHED_QUEUE)
         self.create_service(Trigger, "~/reload", self._on_reload)
         self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
@@ -99,6 +107,7 @@ class PolicyNode(Node):
             if self.task not in loaded.heads:
                 raise ValueError(f"{p['checkpoint']} has no head for task {self.task}; heads: {loaded.policy.tasks}")
             self._announce()
+            self._serving()
             self.get_logger().info(f"serving {loaded.path}: heads {loaded.policy.tasks}, active {self.task}")
         else:
             self.get_logger().info("no checkpoint yet: waiting for learner/checkpoint or ~/reload")
@@ -109,6 +118,7 @@ class PolicyNode(Node):
             if self.pending is not None:  # swap between two observations
                 self.current, self.pending = self.pending, None
                 self.get_logger().info(f"now serving {self.current.path}: heads {self.current.policy.tasks}")
+                self._serving()
         if self.current is None or self.task < 0:
             return
         try:
@@ -138,6 +148,13 @@ class PolicyNode(Node):
         self.pub_action.publish(record_msg(out))
 
     # --- task switching ----------------------------------------------------------
+    def _serving(self) -> None:
+        """Say which checkpoint acts now (latched), so a recording knows who drove the robot."""
+        cur = self.current
+        if cur is not None:
+            self.pub_serving.publish(String(data=json.dumps({"path": str(Path(cur.path).resolve()), "sha256": cur.sha256,
+                                                             "heads": list(cur.policy.tasks)})))
+
     def _announce(self) -> None:
         if self.pub_active is not None and self.current is not None:
             self.pub_active.publish(State(id=self.task, label=self.current.sequence.find(self.task).name))
@@ -206,6 +223,7 @@ class PolicyNode(Node):
                 self.current, self.pending = loaded, None
                 self.task = self.task if self.task >= 0 else loaded.policy.tasks[0]
                 self._announce()
+                self._serving()
         self.get_logger().info(f"loaded {path}; it takes over at the next observation")
         self._report_load(path, True, f"heads {loaded.policy.tasks}; takes over at the next observation")
 

@@ -9,7 +9,9 @@ error the node logs one error, finishes a readable file of every complete chunk
 (:meth:`BagWriter.salvage`) and exits with status 1. An existing ``output`` is never
 replaced unless ``overwrite`` is true, and a second recorder of the same file is refused.
 ``~/status`` (diagnostic_msgs/DiagnosticStatus, latched) reports how many messages of
-each topic were written so far.
+each topic were written so far. The file's ``driver`` metadata names who drove the robot:
+every checkpoint policy_node announced on ``serving_checkpoint`` (path and SHA-256), or
+``external`` when none did.
 """
 
 from __future__ import annotations
@@ -37,12 +39,13 @@ TOPIC_TYPES = {
     "episode": (DiagnosticStatus, "diagnostic_msgs/msg/DiagnosticStatus"),
     "active_task": (State, "lifecycle_msgs/msg/State"),
     "task_sequence": (String, "std_msgs/msg/String"),
+    "serving_checkpoint": (String, "std_msgs/msg/String"),
 }
-_LATCHED_TOPICS = ("active_task", "task_sequence", "observation")
+_LATCHED_TOPICS = ("active_task", "task_sequence", "observation", "serving_checkpoint")
 
 PARAMETERS = {
     "output": ("recording.mcap", "MCAP file to write"),
-    "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence"],
+    "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence", "serving_checkpoint"],
                f"topics to record, of: {', '.join(TOPIC_TYPES)}"),
     "quality": ("", "dataset quality tag stored in the metadata (e.g. mr, m)"),
     "overwrite": (False, "replace an existing output file (otherwise the node refuses to start)"),
@@ -67,6 +70,7 @@ class RecorderNode(Node):
         self.writer = BagWriter(self.output, {"recorder": "recorder_node"}, overwrite=bool(p["overwrite"]))
         self.failed = ""
         self.sequence_json = ""
+        self.drivers: list[dict] = []  # each checkpoint policy_node announced as acting, in order
         self.counts = {self.resolve_topic_name(t): 0 for t in topics}
         self._reported: dict[str, int] = {}
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", LATCHED)
@@ -85,7 +89,19 @@ class RecorderNode(Node):
             self.counts[resolved] += 1
             if topic == "task_sequence":
                 self.sequence_json = deserialize_message(raw, String).data
+            elif topic == "serving_checkpoint":
+                self._note_driver(deserialize_message(raw, String).data)
         return write
+
+    def _note_driver(self, text: str) -> None:
+        try:
+            driver = json.loads(text)
+            entry = {"path": str(driver["path"]), "sha256": str(driver["sha256"])}
+        except (ValueError, KeyError, TypeError):
+            self.get_logger().warn("serving_checkpoint message is not {path, sha256}; not stored", throttle_duration_sec=5.0)
+            return
+        if entry not in self.drivers:
+            self.drivers.append(entry)
 
     def _guarded(self, op) -> None:
         """Run one write; a failing one (disk full, file too large) ends the recording with status 1."""
@@ -109,7 +125,8 @@ class RecorderNode(Node):
 
     def finish(self) -> None:
         """Close the file with its metadata; safe to call twice."""
-        dataset = {"recorder": "recorder_node", "quality": self.quality}
+        dataset = {"recorder": "recorder_node", "quality": self.quality,
+                   "driver": json.dumps(self.drivers) if self.drivers else "external"}
         if self.sequence_json:
             try:
                 seq = json.loads(self.sequence_json)

@@ -15,10 +15,11 @@ from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ssrl_core.bag import iter_transitions
+from ssrl_core.bag import iter_transitions, read_info
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
+from ssrl_core.dataset import build_dataset
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import sample_sequence
 from ssrl_ros.messages import transition_from_msg
@@ -149,8 +150,16 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
     assert set(tasks[:k]) == {0} and set(tasks[k:]) == {1}, "one switch, between two steps"
     assert recorded[k].step == 0 and recorded[k].episode == recorded[k - 1].episode + 1
     with AnyReader([bag]) as reader:
-        assert {c.topic for c in reader.connections} >= {"/transition", "/action", "/active_task"}
+        assert {c.topic for c in reader.connections} >= {"/transition", "/action", "/active_task", "/serving_checkpoint"}
         assert sum(1 for _ in reader.messages()) > len(recorded)
+    # The recording names who drove: the two checkpoints that acted, by path and SHA-256; a dataset keeps it.
+    import hashlib
+
+    drivers = json.loads(read_info(bag).dataset["driver"])
+    assert [d["path"] for d in drivers] == [str(good.resolve()), str(other.resolve())]
+    assert drivers[1]["sha256"] == hashlib.sha256(other.read_bytes()).hexdigest()
+    build_dataset([bag], tmp_path / "data", min_transitions=5)
+    assert json.loads(read_info(tmp_path / "data" / "task-1.mcap").dataset["driver"]) == drivers
 
 
 def test_closed_loop_evaluation_equals_offline(colcon_install, ros_env, checkpoints, tmp_path):
