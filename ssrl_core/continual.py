@@ -178,8 +178,9 @@ class ContinualLearner:
             latest = intact
         if ck["config"] != self.cfg.to_dict():
             raise ValueError(f"{latest} was written with another config; use another run directory")
+        grown = 0
         if ck["sequence"] != self.sequence.to_dict():
-            raise ValueError(f"{latest} belongs to another task sequence; use another run directory")
+            grown = self._grown_by(ck, latest)
         res = ck["results"]
         state = RunState(
             task=ck["progress"]["task"], phase=ck["progress"]["phase"],
@@ -191,8 +192,28 @@ class ContinualLearner:
         )
         if self.method is not None:
             self.method.load_state(ck["method_state"])
+        if grown:
+            state.matrix = [row + [None] * grown for row in state.matrix]
+            log.info("continuing the finished run of %d tasks with %d new task(s): %s", len(self.sequence) - grown, grown,
+                     ", ".join(t.name for t in self.sequence.tasks[-grown:]))
         log.info("resuming after task %d phase %d from %s", state.task, state.phase, latest)
         return state
+
+    def _grown_by(self, ck: dict[str, Any], latest: Path) -> int:
+        """How many tasks the data folder adds to a finished run's sequence; ValueError when it is another sequence.
+
+        A run that learned tasks 0 .. k-1 continues with tasks k .. n-1 of the same sequence
+        (a robot's new recordings) without training the first k again."""
+        old = ck["sequence"]
+        mine = self.sequence.to_dict()
+        prefix = {**mine, "tasks": mine["tasks"][: len(old["tasks"])]}
+        finished = ck["progress"]["task"] == len(old["tasks"]) - 1 and ck["progress"]["phase"] == 3
+        if prefix != old or len(mine["tasks"]) <= len(old["tasks"]):
+            raise ValueError(f"{latest} belongs to another task sequence; use another run directory")
+        if not finished or self.cfg.method == "multitask":
+            raise ValueError(f"{latest} is an unfinished run (or multitask, which learns all tasks at once) of the first "
+                             f"{len(old['tasks'])} tasks; new tasks can only follow a finished sequential run")
+        return len(mine["tasks"]) - len(old["tasks"])
 
     # --- the loop ----------------------------------------------------------------
     def run(self) -> dict[str, Any]:

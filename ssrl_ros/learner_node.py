@@ -40,6 +40,8 @@ PARAMETERS = {
     "lambda_r": (-1.0, "weight of the replay term of Eq. 13 (negative: the scale's default)"),
     "run_dir": ("", "where checkpoints and results go (default runs/<family>-<quality>-<method>-<scale>-seed<seed>, as ssrl learn)"),
     "autostart": (True, "start training at once; otherwise wait for ~/start"),
+    "recordings": ("", "comma-separated recorder_node files to learn from instead of bags (built with ssrl dataset into "
+                       "<run_dir>/datasets/; a finished run continues with the new tasks they add)"),
 }
 
 
@@ -60,7 +62,11 @@ class LearnerNode(Node):
         super().__init__("learner_node")
         p = declare_parameters(self, PARAMETERS)
         cfg = learn_config(p)
-        run_dir = p["run_dir"] or default_run_dir(p["bags"], cfg.method, p["scale"], cfg.seed)
+        recordings = [r.strip() for r in str(p["recordings"]).split(",") if r.strip()]
+        source = "recordings/recorded" if recordings else p["bags"]  # names the default run directory
+        run_dir = p["run_dir"] or default_run_dir(source, cfg.method, p["scale"], cfg.seed)
+        if recordings:
+            p["bags"] = str(self._dataset(recordings, Path(run_dir)))
         self._stop = threading.Event()
         self.learner = ContinualLearner(p["bags"], run_dir, cfg, on_event=self._on_event, should_stop=self._stop.is_set,
                                         progress=False)
@@ -78,6 +84,27 @@ class LearnerNode(Node):
                                f"scale {p['scale']}, run dir {run_dir}")
         if p["autostart"]:
             self.start()
+
+    def _dataset(self, recordings: list[str], run_dir: Path) -> Path:
+        """The dataset folder of ``recordings`` (built once, then reused): ``<run_dir>/datasets/<content hash>``."""
+        import hashlib
+
+        from ssrl_core.dataset import build_dataset
+
+        h = hashlib.sha256()
+        for path in recordings:
+            if not Path(path).is_file():
+                raise ValueError(f"{path}: no such recording")
+            h.update(hashlib.sha256(Path(path).read_bytes()).digest())
+        folder = run_dir / "datasets" / h.hexdigest()[:12]
+        if (folder / "sequence.json").exists():
+            self.get_logger().info(f"recordings already built into {folder}")
+            return folder
+        report = build_dataset(recordings, folder)
+        for name, t in report["tasks"].items():
+            self.get_logger().info(f"dataset {folder}: {name} (recorded as {t['recorded_as']}): {t['transitions']} "
+                                   f"transitions, {t['episodes']} episodes, mean return {t['return_mean']:.1f}")
+        return folder
 
     def start(self) -> bool:
         """Start the worker thread once."""

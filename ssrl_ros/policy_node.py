@@ -114,11 +114,7 @@ class PolicyNode(Node):
 
     # --- control loop ------------------------------------------------------------
     def _on_observation(self, msg: Float64MultiArray) -> None:
-        with self._lock:
-            if self.pending is not None:  # swap between two observations
-                self.current, self.pending = self.pending, None
-                self.get_logger().info(f"now serving {self.current.path}: heads {self.current.policy.tasks}")
-                self._serving()
+        self._take_pending()
         if self.current is None or self.task < 0:
             return
         try:
@@ -148,6 +144,14 @@ class PolicyNode(Node):
         self.pub_action.publish(record_msg(out))
 
     # --- task switching ----------------------------------------------------------
+    def _take_pending(self) -> None:
+        """Swap in a loaded policy; called between two observations (and before a switch, which may need its heads)."""
+        with self._lock:
+            if self.pending is not None:
+                self.current, self.pending = self.pending, None
+                self.get_logger().info(f"now serving {self.current.path}: heads {self.current.policy.tasks}")
+                self._serving()
+
     def _serving(self) -> None:
         """Say which checkpoint acts now (latched), so a recording knows who drove the robot."""
         cur = self.current
@@ -160,6 +164,7 @@ class PolicyNode(Node):
             self.pub_active.publish(State(id=self.task, label=self.current.sequence.find(self.task).name))
 
     def _resolve(self, key: int | str) -> int:
+        self._take_pending()
         if self.current is None:
             raise ValueError("no policy is loaded")
         task = self.current.sequence.find(key).index

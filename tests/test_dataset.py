@@ -83,3 +83,27 @@ def test_refusals_name_the_problem(tmp_path, capsys):
     assert "records no task sequence" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no recordings"):
         build_dataset([], tmp_path / "d6")
+
+
+def test_a_finished_run_continues_with_new_tasks_without_training_the_old_ones(tmp_path):
+    import shutil
+
+    from ssrl_core.config import LearnConfig
+    from ssrl_core.continual import ContinualLearner
+    from tests.learner.synthetic import write_task_folder
+
+    three = write_task_folder(tmp_path / "three", n_tasks=3, episodes=2, length=30)
+    two = tmp_path / "two"
+    two.mkdir()
+    for i in range(2):
+        shutil.copy(three / f"task-{i}.mcap", two / f"task-{i}.mcap")
+    cfg = LearnConfig.for_scale("smoke", method="ss-rl", steps=30)
+    first = ContinualLearner(two, tmp_path / "run", cfg, progress=False).run()
+    later = ContinualLearner(three, tmp_path / "run", cfg, progress=False).run()
+    assert len(later["matrix"]) == 3 and later["matrix"][:2] == [row + [None] for row in first["matrix"]]
+    assert {k: v for k, v in later["timings"].items() if k.startswith(("task0", "task1"))} == first["timings"], \
+        "tasks 0 and 1 are not trained again"
+    assert "task2_phase1_s" in later["timings"] and later["matrix"][2][2] is not None
+    with pytest.raises(ValueError, match="another config"):
+        ContinualLearner(three, tmp_path / "run", LearnConfig.for_scale("smoke", method="ss-rl", steps=31),
+                         progress=False).run()
