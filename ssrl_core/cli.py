@@ -42,7 +42,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import floors, grid, run_grid, trial_summary, write_table
+    from ssrl_core.tables import existing_results, floors, grid, run_grid, trial_summary, write_table
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = {"steps": args.steps} if args.steps else {}
@@ -57,8 +57,21 @@ def _cmd_table(args: argparse.Namespace) -> int:
         grids = {t: trials for t, trials in grids.items() if trials}
     everything = list({trial.key: trial for trials in grids.values() for trial in trials}.values())
     start = time.time()
-    results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
-                                                              args.results)))
+    if args.existing:  # tables of the result files there are; nothing is trained
+        done, found_results = existing_results(everything, args.results)
+        missing = sorted({f"{t.label} (seed {t.config['seed']})" for t in everything} -
+                         {f"{t.label} (seed {t.config['seed']})" for t in done})
+        if not done:
+            raise ValueError(f"no result file of these trials in {args.results}")
+        if missing:
+            print(f"not run yet: {', '.join(missing)}")
+        results = dict(zip([t.key for t in done], found_results))
+        grids = {t: [trial for trial in trials if trial.key in results] for t, trials in grids.items()}
+        grids = {t: trials for t, trials in grids.items() if trials}
+        seeds = sorted({t.config["seed"] for t in done})
+    else:
+        results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
+                                                                  args.results)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
     floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"])
@@ -203,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="one small result file per finished trial, keyed by config and data content; tables are built from them "
                         "(default: benchmarks/results/trials)")
     p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go (default: tables)")
+    p.add_argument("--existing", action="store_true",
+                   help="train nothing: tables of the result files already in --results, naming the trials not run yet")
     p.set_defaults(func=_cmd_table)
     p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")
     p.add_argument("--checkpoint", required=True, help="checkpoint file")

@@ -124,6 +124,12 @@ def _result_file(results_dir: str | Path, trial: Trial) -> Path:
     return Path(results_dir) / f"{trial.key}.json"
 
 
+def existing_results(trials: list[Trial], results_dir: str | Path) -> tuple[list[Trial], list[dict[str, Any]]]:
+    """The trials whose result file exists, with their results (nothing is trained)."""
+    done = [t for t in trials if _result_file(results_dir, t).exists()]
+    return done, [{**json.loads(_result_file(results_dir, t).read_text()), "cached": True} for t in done]
+
+
 def run_trial(trial: Trial, cache: str) -> dict[str, Any]:
     """Run one trial into ``<cache>/<key>`` (resuming there) and return its results."""
     import torch
@@ -292,8 +298,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
           f"buffer {c['buffer_size']}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
           f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test. Floors in italics.\n\n",
-          "| method | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
-          "|---|---:|---:|---|---|---:|---:|\n"]
+          "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
+          "|---|---:|---:|---:|---|---|---:|---:|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["method", "family", "quality", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std", "floor"])
@@ -305,7 +311,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             pp = f"{p[2 * col]:.1f}" if p and col is not None else ""
             pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""
             name_cell = f"*{label}*" if is_floor else label
-            md.append(f"| {name_cell} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
+            md.append(f"| {name_cell} | {len(values)} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
                       f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} |\n")
             b = bwt.get(label, []) if not is_floor else []
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
@@ -323,5 +329,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "Trial", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial", "train_teachers",
+__all__ = ["TABLES", "PAPER", "Trial", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
+           "train_teachers",
            "write_table", "trial_summary"]

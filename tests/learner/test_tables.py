@@ -48,6 +48,16 @@ def test_tiny_grid_on_local_ray(tmp_path):
     shutil.rmtree(tmp_path / "cache")
     again = run_grid(trials, str(tmp_path / "cache"), results_dir=tmp_path / "trials")
     assert all(r["cached"] for r in again) and [r["PER"] for r in again] == [r["PER"] for r in results]
+    # --existing: tables of the result files there are; seed 2 has none, and nothing is trained.
+    from ssrl_core.cli import main
+    from ssrl_core.tables import existing_results
+
+    wider = grid("ablations", str(bags), "smoke", [0, 1, 2], steps=30, eval_interval=30)
+    done, found = existing_results(wider, tmp_path / "trials")
+    assert {t.key for t in done} == {t.key for t in trials} and all(r["cached"] for r in found)
+    assert [r["PER"] for r in found] == [r["PER"] for r in results]
+    assert main(["table", "--table", "ablations", "--bags", str(bags), "--scale", "smoke", "--seeds", "5", "--existing",
+                 "--results", str(tmp_path / "trials"), "--out", str(tmp_path / "t2")]) == 2, "no result file: one line"
     with pytest.raises(ValueError, match="unknown table"):
         grid("table-9", str(bags), "smoke", [0])
 
