@@ -271,8 +271,16 @@ def collect(cfgs: CollectConfig | list[CollectConfig], out: str | Path, jobs: in
     log.info("collecting %d task(s) with %d job(s)", len(todo), jobs)
     if jobs <= 1 or len(todo) <= 1:
         return [collect_task(*a) for a in todo]
-    with mp.get_context("spawn").Pool(min(jobs, len(todo)), maxtasksperchild=1) as pool:
-        return list(pool.imap_unordered(_worker, todo))
+    pool = mp.get_context("spawn").Pool(min(jobs, len(todo)), maxtasksperchild=1)
+    try:
+        records = list(pool.imap_unordered(_worker, todo))
+        pool.close()  # workers end by themselves: nothing of theirs (semaphores) is left for the resource tracker
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+    return records
 
 
 __all__ = ["CollectConfig", "MediumSlice", "bag_path", "collect", "collect_task", "medium_slice"]
