@@ -117,14 +117,16 @@ class ContinualLearner:
         progress: show tqdm progress bars.
         teacher_cache: folder of the shared teachers μ_i (``schedule="sequential"``); default
             ``teachers/`` beside ``run_dir``.
+        data: the folder's (sequence, per-task transitions) when already read (a Ray trial gets
+            them from the object store); ``bags`` then only names them.
     """
 
     def __init__(self, bags: str | Path, run_dir: str | Path, cfg: LearnConfig, on_event: Event | None = None,
                  should_stop: Callable[[], bool] | None = None, progress: bool = True,
-                 teacher_cache: str | Path | None = None):
+                 teacher_cache: str | Path | None = None, data: tuple[Any, list[TransitionArrays]] | None = None):
         self.cfg = cfg.validate()
         self.teacher_cache = Path(teacher_cache) if teacher_cache is not None else Path(run_dir).parent / "teachers"
-        self.sequence, self.data = load_task_folder(bags)
+        self.sequence, self.data = data if data is not None else load_task_folder(bags)
         self.bags = str(bags)
         self.run_dir = Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"

@@ -20,6 +20,7 @@ import csv
 import hashlib
 import json
 import logging
+import os
 import platform
 import time
 from dataclasses import dataclass
@@ -130,20 +131,44 @@ def existing_results(trials: list[Trial], results_dir: str | Path) -> tuple[list
     return done, [{**json.loads(_result_file(results_dir, t).read_text()), "cached": True} for t in done]
 
 
-def run_trial(trial: Trial, cache: str) -> dict[str, Any]:
-    """Run one trial into ``<cache>/<key>`` (resuming there) and return its results."""
+def run_trial(trial: Trial, cache: str, data: Any = None, teachers: dict[str, bytes] | None = None,
+              key: str | None = None) -> dict[str, Any]:
+    """Run one trial into ``<cache>/<key>`` (resuming there) and return its results.
+
+    On a Ray worker the trial opens no path of the driver's machine: ``data`` is the data
+    folder as the driver read it, ``teachers`` the shared teachers' files (written into this
+    machine's ``<cache>/teachers`` when absent) and ``key`` the driver's key of the trial.
+    """
     import torch
 
     torch.set_num_threads(1)
-    run_dir = Path(cache) / trial.key
+    key = key or trial.key
+    run_dir = Path(cache) / key
+    teacher_dir = Path(cache) / "teachers"
+    for name, blob in (teachers or {}).items():
+        _write_once(teacher_dir / name, blob)
     start = time.time()
     results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False,
-                               teacher_cache=Path(cache) / "teachers").run()
+                               teacher_cache=teacher_dir, data=data).run()
     return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node()}
 
 
-def train_teachers(bags: str, config: dict[str, Any], cache: str) -> list[dict[str, Any]]:
-    """Every task's shared teacher μ_i for one seed's config, into ``<cache>/teachers``; their records."""
+def _write_once(path: Path, blob: bytes) -> None:
+    """Write ``blob`` to ``path`` atomically unless the file is there already."""
+    if path.exists():
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
+    tmp.write_bytes(blob)
+    tmp.replace(path)
+
+
+def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = None
+                   ) -> tuple[list[dict[str, Any]], dict[str, bytes]]:
+    """Every task's shared teacher μ_i for one seed's config, into ``<cache>/teachers``: their records and files.
+
+    ``data`` is the folder as the driver read it (on a Ray worker); the files go back to the
+    driver, which keeps them in its own cache and hands them to the trials."""
     import torch
 
     from ssrl_core.bag import load_task_folder
@@ -151,14 +176,15 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str) -> list[dict[s
 
     torch.set_num_threads(1)
     cfg = LearnConfig.from_dict(config)
-    seq, data = load_task_folder(bags)
-    out = []
-    for task, d in zip(seq.tasks, data):
+    seq, tasks = data if data is not None else load_task_folder(bags)
+    infos, files = [], {}
+    for task, d in zip(seq.tasks, tasks):
         t = load_or_train(Path(cache) / "teachers", d, task, cfg.teacher, cfg.teacher_steps, cfg.batch_size, cfg.seed,
                           cfg.eval_episodes, cfg.max_episode_steps)
         assert t is not None
-        out.append(t.info)
-    return out
+        infos.append(t.info)
+        files[f"{t.info['key']}.pt"] = (Path(cache) / "teachers" / f"{t.info['key']}.pt").read_bytes()
+    return infos, files
 
 
 def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
@@ -174,14 +200,26 @@ def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]
     tmp.replace(path)
 
 
+class TrialsFailed(ValueError):
+    """Some trials of a grid raised; the others finished and their result files are written."""
+
+
 def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cpus: int | None = None,
              results_dir: str | Path | None = None) -> list[dict[str, Any]]:
     """Run the trials whose result file is missing as Ray tasks; return every trial's results in order.
 
-    Shared teachers first (one Ray task per seed and data folder), then the trials, longest
-    first; each result file is written as soon as its trial finishes.
+    The driver reads each data folder once and puts it in Ray's object store; the shared
+    teachers are trained first (one Ray task per seed and folder) and their files come back
+    to the driver's cache; then the trials, longest first, take data and teachers from the
+    object store, so no trial opens a path of the driver's machine (a cluster needs no shared
+    filesystem). Each result comes back and its file is written as soon as the trial ends. A
+    worker that dies is retried (twice); a trial that raises is reported by name and the others
+    go on (:class:`TrialsFailed` at the end). A live line gives done / running / waiting, the
+    time so far and an estimate of the time left.
     """
     import ray
+
+    from ssrl_core.bag import load_task_folder
 
     results_dir = Path(results_dir) if results_dir is not None else Path(cache) / "results"
     todo = [t for t in trials if not _result_file(results_dir, t).exists()]
@@ -194,28 +232,55 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
         ray.init(address=address, num_cpus=None if address else num_cpus, include_dashboard=False,
                  log_to_driver=False, logging_level=logging.WARNING)
         started = True
+    failures: list[str] = []
     try:
         if todo:
-            teacher_jobs = {}
+            data = {b: ray.put(load_task_folder(b)) for b in sorted({t.bags for t in todo})}  # read once, here
+            keys = {t.key: t.key for t in todo}  # computed on the driver, where the folders are
+            teacher_jobs: dict[tuple, tuple[str, dict[str, Any]]] = {}
+            job_of: dict[str, tuple] = {}
             for t in todo:
                 if t.config["schedule"] == "sequential":
                     c = t.config
-                    teacher_jobs.setdefault((t.bags, c["seed"], json.dumps(c["teacher"]), c["teacher_steps"], c["batch_size"],
-                                             c["eval_episodes"], c["max_episode_steps"]), (t.bags, c))
+                    job = (t.bags, c["seed"], json.dumps(c["teacher"]), c["teacher_steps"], c["batch_size"],
+                           c["eval_episodes"], c["max_episode_steps"])
+                    teacher_jobs.setdefault(job, (t.bags, c))
+                    job_of[t.key] = job
             start = time.time()
-            remote_teachers = ray.remote(num_cpus=1)(train_teachers)
-            ray.get([remote_teachers.remote(b, c, cache) for b, c in teacher_jobs.values()])
+            remote_teachers = ray.remote(num_cpus=1, max_retries=2)(train_teachers)
+            refs = {job: remote_teachers.remote(b, c, cache, data[b]) for job, (b, c) in teacher_jobs.items()}
+            teacher_files = {}
+            for job, ref in refs.items():
+                _, files = ray.get(ref)
+                for name, blob in files.items():
+                    _write_once(Path(cache) / "teachers" / name, blob)
+                teacher_files[job] = ray.put(files)
             log.info("shared teachers of %d seed(s) ready in %.0f s", len(teacher_jobs), time.time() - start)
-            remote = ray.remote(num_cpus=1)(run_trial)
-            pending = {remote.remote(t, cache): t for t in todo}
+            remote = ray.remote(num_cpus=1, max_retries=2)(run_trial)
+            pending = {remote.remote(t, cache, data[t.bags], teacher_files.get(job_of.get(t.key)), keys[t.key]): t
+                       for t in todo}
+            start, finished = time.time(), 0
+            cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 trial = pending.pop(done[0])
-                _write_result(results_dir, trial, ray.get(done[0]))
-                log.info("trial %s seed %d done; %d left", trial.label, trial.config["seed"], len(pending))
+                finished += 1
+                try:
+                    _write_result(results_dir, trial, ray.get(done[0]))
+                except Exception as exc:  # RayTaskError from the trial; the others go on
+                    cause = getattr(exc, "cause", None) or exc
+                    failures.append(f"{trial.label} (seed {trial.config['seed']}): {type(cause).__name__}: {cause}")
+                    log.error("trial %s seed %d failed: %s", trial.label, trial.config["seed"], cause)
+                elapsed = time.time() - start
+                left = elapsed / finished * len(pending)  # at the throughput so far
+                log.info("%d/%d trials done (%d failed), %d running, %d waiting; %.0f s so far, about %.0f s left",
+                         finished, len(todo), len(failures), min(cpus, len(pending)), max(0, len(pending) - cpus),
+                         elapsed, left if pending else 0)
     finally:
         if started:
             ray.shutdown()
+    if failures:
+        raise TrialsFailed(f"{len(failures)} of {len(todo)} trials failed (the others are kept): " + "; ".join(failures))
     fresh = {t.key for t in todo}
     return [{**json.loads(_result_file(results_dir, t).read_text()), "cached": t.key not in fresh} for t in trials]
 
@@ -329,6 +394,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "Trial", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
+__all__ = ["TABLES", "PAPER", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
            "train_teachers",
            "write_table", "trial_summary"]
