@@ -68,8 +68,7 @@ def main() -> None:
                 print(f"{task.name}: teacher after {step} updates {curve[step]:.1f}", flush=True)
 
         start = time.time()
-        t = load_or_train(args.cache, d, task, cfg.teacher, cfg.teacher_steps, cfg.batch_size, args.seed,
-                          cfg.eval_episodes, cfg.max_episode_steps, on_update=on_update)
+        t = load_or_train(args.cache, d, task, cfg, on_update=on_update)  # cfg.seed is args.seed
         assert t is not None
         curve[points[-1]] = t.info["return"]
         rows.append({"task": task.name, "key": key, "transitions": len(d), **fl,

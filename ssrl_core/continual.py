@@ -317,8 +317,7 @@ class ContinualLearner:
             model.load_state_dict(torch.load(self.run_dir / "teachers" / f"task{task}.pt", weights_only=True))
             return Teacher(model, Normalizer.fit(self.data[task].obs), {})
         bar = self._bar(cfg.teacher_steps, f"task {task + 1} teacher μ") if progress else None
-        return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg.teacher, cfg.teacher_steps,
-                             cfg.batch_size, cfg.seed, cfg.eval_episodes, cfg.max_episode_steps, bar, self.should_stop)
+        return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg, bar, self.should_stop)
 
     def _phase1(self, state: RunState, task: int) -> None:
         """Algorithm 1, Phase 1: the teacher μ_i on D_i and π by Eq. (13) (plus the method's terms).

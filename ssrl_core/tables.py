@@ -179,8 +179,7 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = No
     seq, tasks = data if data is not None else load_task_folder(bags)
     infos, files = [], {}
     for task, d in zip(seq.tasks, tasks):
-        t = load_or_train(Path(cache) / "teachers", d, task, cfg.teacher, cfg.teacher_steps, cfg.batch_size, cfg.seed,
-                          cfg.eval_episodes, cfg.max_episode_steps)
+        t = load_or_train(Path(cache) / "teachers", d, task, cfg)
         assert t is not None
         infos.append(t.info)
         files[f"{t.info['key']}.pt"] = (Path(cache) / "teachers" / f"{t.info['key']}.pt").read_bytes()

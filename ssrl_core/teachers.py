@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from ssrl_core.config import TD3BCConfig
+from ssrl_core.config import LearnConfig, TD3BCConfig
 from ssrl_core.data import TransitionArrays
 from ssrl_core.evaluate import episode_returns
 from ssrl_core.networks import Normalizer, set_seed
@@ -102,15 +102,19 @@ class Teacher:
         return self.model.act(torch.from_numpy(self.norm(obs))).numpy()
 
 
-def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, teacher: TD3BCConfig, steps: int,
-                  batch_size: int, seed: int, eval_episodes: int, max_episode_steps: int,
+def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: LearnConfig,
                   progress: Callable[[int], Any] | None = None, should_stop: Callable[[], bool] | None = None,
                   on_update: Callable[[int, TD3BC], None] | None = None) -> Teacher | None:
     """μ_task from ``<cache>/<key>.pt``, trained and written atomically when absent; None when stopped.
 
+    What the teacher depends on is read from ``cfg``: its TD3+BC settings, ``teacher_steps``,
+    ``batch_size`` and ``seed``, and ``eval_episodes``, ``max_episode_steps`` for its record.
+
     The file also records μ_task's own-task return over the learner's evaluation episodes
     (``info["return"]``; reset seeds ``seed*1000 + k``, the ceiling of distillation).
     """
+    teacher, steps, batch_size, seed = cfg.teacher, cfg.teacher_steps, cfg.batch_size, cfg.seed
+    eval_episodes, max_episode_steps = cfg.eval_episodes, cfg.max_episode_steps
     digest = data_hash(d)  # hashed once: for the key and the record
     key = _key(digest, teacher, steps, batch_size, seed, task.index)
     path = Path(cache) / f"{key}.pt"

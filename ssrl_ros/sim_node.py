@@ -3,7 +3,8 @@
 Topics (relative names; remap or namespace as usual):
   in  ``action``        std_msgs/Float64MultiArray  one value per actuator in [-1, 1], optionally followed by
                         the ``episode, step`` of the observation it answers (then stale actions are dropped)
-  out ``observation``   std_msgs/Float64MultiArray  fields obs (n), task, episode, step (latched, depth 1)
+  out ``observation``   std_msgs/Float64MultiArray  fields obs (n), task, episode, step (latched, depth 1); in
+                        lockstep sent again after ``resend_period`` s without a valid action
   out ``transition``    std_msgs/Float64MultiArray  (s, a, r, s', terminated, truncated, task, episode, step)
   out ``reward``        std_msgs/Float64            reward of the last step
   out ``joint_states``  sensor_msgs/JointState      joint positions, velocities, actuator efforts
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -47,6 +49,8 @@ PARAMETERS = {
     "seed": (0, "base seed of episode resets (the k-th episode since a switch or restart uses seed + k)"),
     "serve_switch_task": (True, "serve /switch_task and publish /active_task; false: follow /active_task of another node"),
     "publish_joint_states": (True, "publish sensor_msgs/JointState every step"),
+    "resend_period": (1.0, "lockstep: publish the observation again when no valid action came for this many seconds "
+                           "(a lost message never stalls the loop; 0 disables)"),
 }
 
 
@@ -79,6 +83,13 @@ class SimNode(Node):
         self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
         if self.mode == "realtime":
             self.create_timer(self.sim.env.dt, self._on_tick)
+        self.resend_period = float(p["resend_period"])
+        if not self.resend_period >= 0:
+            raise ValueError(f"resend_period must be >= 0 seconds, got {p['resend_period']}")
+        self._obs_sent = time.monotonic()
+        self.resent = 0
+        if self.mode == "lockstep" and self.resend_period > 0:
+            self.create_timer(self.resend_period / 2, self._resend)
 
         self.pub_sequence.publish(String(data=sequence.to_json()))
         self._announce_task()
@@ -106,6 +117,13 @@ class SimNode(Node):
             self._publish_step(self.sim.step(action))
         else:
             self._held = action
+
+    def _resend(self) -> None:
+        """Lockstep: the observation again if no valid action answered it (it or its action was lost)."""
+        if time.monotonic() - self._obs_sent >= self.resend_period:
+            self.resent += 1
+            self.get_logger().debug(f"no action for {self.resend_period:.1f} s; observation sent again ({self.resent} so far)")
+            self._publish_obs()
 
     def _on_tick(self) -> None:
         self._publish_step(self.sim.step(self._held))
@@ -161,7 +179,11 @@ class SimNode(Node):
             js = JointState(name=names, position=pos.tolist(), velocity=vel.tolist(), effort=effort.tolist())
             js.header.stamp = self.get_clock().now().to_msg()
             self.pub_joints.publish(js)
+        self._publish_obs()
+
+    def _publish_obs(self) -> None:
         self.pub_obs.publish(record_msg(self.sim.observation_record()))
+        self._obs_sent = time.monotonic()
 
     def _publish_step(self, result: StepResult) -> None:
         t = result.transition

@@ -29,8 +29,7 @@ def _cfg(method: str, **kw) -> LearnConfig:
 
 def _teacher(cache, bags, cfg: LearnConfig, task: int):
     seq, data = load_task_folder(bags)
-    t = load_or_train(cache, data[task], seq[task], cfg.teacher, cfg.teacher_steps, cfg.batch_size, cfg.seed,
-                      cfg.eval_episodes, cfg.max_episode_steps)
+    t = load_or_train(cache, data[task], seq[task], cfg)
     return t, data[task]
 
 

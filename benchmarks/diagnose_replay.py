@@ -1,0 +1,100 @@
+"""Why one replay row beats another: what the final policy keeps of each old task, on the buffer and off it.
+
+For every finished trial of the given rows (their result files and run directories in
+``runs/cache/<key>``), this loads the final π, the shared teachers μ_j and the data D_j,
+and reports per old task j (j < last task):
+
+* ``mse_buffer``: mean squared error of head j against μ_j on the states of B_j (what Eq. 13 trains);
+* ``mse_data``: the same over all states of D_j (what the task's evaluation visits, roughly);
+* ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
+* ``return_mean``: B_j's mean trajectory return per step, against D_j's.
+
+    .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL,Vanilla ER" --out benchmarks/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ssrl_core.bag import load_task_folder
+from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.config import LearnConfig
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.teachers import load_or_train
+
+
+def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) -> float:
+    """Mean Euclidean distance from each row of ``data`` to its nearest row of ``buffer``."""
+    b = torch.from_numpy(buffer.astype(np.float32))
+    out = []
+    for i in range(0, len(data), chunk):
+        d = torch.from_numpy(data[i:i + chunk].astype(np.float32))
+        out.append(torch.cdist(d, b).min(dim=1).values)
+    return float(torch.cat(out).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rows", default="SS-RL,Vanilla ER", help="row labels (default: SS-RL,Vanilla ER)")
+    ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
+    ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
+    ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = [r.strip() for r in args.rows.split(",")]
+    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
+    records = [r for r in records if r["label"] in rows]
+    folders: dict[str, tuple] = {}
+    out = []
+    for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
+        run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
+        if not run.exists():
+            print(f"{rec['label']} seed {rec['config']['seed']}: no run directory {run.parent.parent}; skipped")
+            continue
+        bags = str(Path("bags") / rec["bags"])
+        if bags not in folders:
+            folders[bags] = load_task_folder(bags)
+        seq, data = folders[bags]
+        cfg = LearnConfig.from_dict(rec["config"])
+        ck = load_checkpoint(run)
+        policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
+        last = len(seq) - 1
+        for j in range(last):
+            teacher = load_or_train(Path(args.cache) / "teachers", data[j], seq[j], cfg)
+            assert teacher is not None
+            buf_obs = ck["buffers"][str(j)]["obs"].numpy()
+            head = policy.numpy_head(j)
+            norm = policy.normalizers[j]
+
+            def mse(states: np.ndarray) -> float:
+                return float(np.mean((head(states) - teacher.act_raw(states)) ** 2))
+
+            out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
+                        "mse_buffer": mse(buf_obs), "mse_data": mse(data[j].obs),
+                        "coverage": nearest_distance(norm(data[j].obs), norm(buf_obs)),
+                        "buffer_states": len(buf_obs)})
+        print(rec["label"], cfg.seed, "done")
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    name = f"replay-diagnostics-{'-'.join(r.lower().replace(' ', '') for r in rows)}"
+    (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
+    md = ["| row | seed | old task | final return | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
+          "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
+    md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | {r['mse_buffer']:.4f} | "
+           f"{r['mse_data']:.4f} | {r['coverage']:.2f} | {r['buffer_states']} |\n" for r in out]
+    summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean D_j → B_j distance |\n|---|---:|---:|---:|\n"]
+    for label in rows:
+        rs = [r for r in out if r["label"] == label]
+        if rs:
+            summary.append(f"| {label} | {np.mean([r['mse_buffer'] for r in rs]):.4f} | "
+                           f"{np.mean([r['mse_data'] for r in rs]):.4f} | {np.mean([r['coverage'] for r in rs]):.2f} |\n")
+    (Path(args.out) / f"{name}.md").write_text("".join(md + summary))
+    print("".join(summary))
+
+
+if __name__ == "__main__":
+    main()
