@@ -9,7 +9,7 @@ and reports per old task j (j < last task):
 * ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
 * ``return_mean``: B_j's mean trajectory return per step, against D_j's.
 
-    .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL,Vanilla ER" --out benchmarks/results
+    .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL|Vanilla ER" --out benchmarks/results
 """
 
 from __future__ import annotations
@@ -40,13 +40,13 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rows", default="SS-RL,Vanilla ER", help="row labels (default: SS-RL,Vanilla ER)")
+    ap.add_argument("--rows", default="SS-RL|Vanilla ER", help="row labels, |-separated (default: SS-RL|Vanilla ER)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    rows = [r.strip() for r in args.rows.split(",")]
+    rows = [r.strip() for r in args.rows.split("|")]
     records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
     records = [r for r in records if r["label"] in rows]
     folders: dict[str, tuple] = {}
@@ -80,7 +80,7 @@ def main() -> None:
                         "buffer_states": len(buf_obs)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    name = f"replay-diagnostics-{'-'.join(r.lower().replace(' ', '') for r in rows)}"
+    name = f"replay-diagnostics-{'-'.join(sorted({r['bags'].replace('/', '-') for r in records}))}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
     md = ["| row | seed | old task | final return | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
           "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
