@@ -317,6 +317,10 @@ def teacher_row(results: list[dict[str, Any]]) -> list[float]:
     return [float(np.mean(v)) for _, v in sorted(per_seed.items())]
 
 
+MIN_SEEDS = 3
+"""Fewest seeds of a row for it to take part in a resolved ordering."""
+
+
 def resolved(a: list[float], b: list[float]) -> float | None:
     """Welch's t of mean(a) - mean(b) (sample std; a single value counts as exact); None when not computable."""
     if not a or not b or (len(a) < 2 and len(b) < 2):
@@ -361,16 +365,24 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
           f"Teacher updates {c['teacher_steps']} ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
           f"buffer {c['buffer_size']}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
-          f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test. Floors in italics.\n\n",
+          f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test; only rows of at least "
+          f"{MIN_SEEDS} seeds take part (the data's mean episode is a constant). Floors in italics.\n\n",
           "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
           "|---|---:|---:|---:|---|---|---:|---:|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["method", "family", "quality", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std", "floor"])
+        def eligible(label: str, values: list[float]) -> bool:
+            """Part of a resolved claim: a row of at least MIN_SEEDS seeds, or a constant (the data's mean episode)."""
+            return len(values) >= MIN_SEEDS or label == "data, mean episode"
+
         for label, values in everything.items():
             is_floor = label in extra
-            above = [o for o, v in everything.items() if o != label and (resolved(values, v) or 0) > 2]
-            below = [o for o, v in bwt.items() if o != label and label in bwt and (resolved(v, bwt[label]) or 0) > 2]
+            ok = eligible(label, values)
+            above = [o for o, v in everything.items()
+                     if o != label and ok and eligible(o, v) and (resolved(values, v) or 0) > 2]
+            below = [o for o, v in bwt.items() if o != label and label in bwt and len(bwt[label]) >= MIN_SEEDS
+                     and len(v) >= MIN_SEEDS and (resolved(v, bwt[label]) or 0) > 2]
             p = paper.get(label)
             pp = f"{p[2 * col]:.1f}" if p and col is not None else ""
             pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""

@@ -94,3 +94,24 @@ def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(
     assert not bags.exists()
     assert {f.stem for f in (tmp_path / "trials").glob("*.json")} == {t.key for t in trials}
     assert len(list((tmp_path / "cache" / "teachers").glob("*.pt"))) == 2, "the teachers came home to the driver"
+
+
+def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
+    from ssrl_core.tables import Trial
+
+    def trial(label: str, seed: int) -> Trial:
+        return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher_steps": 1, "schedule": "sequential",
+                                                                   "steps": 1, "batch_size": 1, "buffer_size": 1,
+                                                                   "eval_episodes": 1})
+
+    def result(per: float) -> dict:
+        return {"family": "cheetah-vel", "PER": per, "BWT": 0.0, "matrix": [[per]], "curves": {"t": [[0, per]]}}
+
+    rows = [("high", [100.0, 101.0, 102.0]), ("low", [0.0, 1.0, 2.0]), ("two seeds", [500.0, 501.0])]
+    trials = [trial(label, s) for label, values in rows for s in range(len(values))]
+    results = [result(v) for _, values in rows for v in values]
+    text = write_table("methods", trials, results, tmp_path, "t", {"data, mean episode": [-5.0]}).read_text()
+    lines = {line.split(" | ")[0].strip("| *"): line for line in text.splitlines() if line.startswith("| ")}
+    assert "| low, data, mean episode |" in lines["high"], "three seeds each: resolved"
+    assert lines["two seeds"].split(" | ")[4] == "", "a row of two seeds resolves nothing, however far apart"
+    assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
