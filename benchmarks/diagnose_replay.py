@@ -41,6 +41,7 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", default="SS-RL|Vanilla ER", help="row labels, |-separated (default: SS-RL|Vanilla ER)")
+    ap.add_argument("--bags", default="cheetah-vel/mr", help="the data folder of the trials, <family>/<quality> (default: cheetah-vel/mr)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go")
@@ -48,7 +49,7 @@ def main() -> None:
     torch.set_num_threads(1)
     rows = [r.strip() for r in args.rows.split("|")]
     records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
-    records = [r for r in records if r["label"] in rows]
+    records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
     out = []
     for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
@@ -80,7 +81,7 @@ def main() -> None:
                         "buffer_states": len(buf_obs)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    name = f"replay-diagnostics-{'-'.join(sorted({r['bags'].replace('/', '-') for r in records}))}"
+    name = f"replay-diagnostics-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
     md = ["| row | seed | old task | final return | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
           "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
