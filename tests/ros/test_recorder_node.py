@@ -32,9 +32,12 @@ def test_a_full_disk_ends_the_recording_with_a_readable_file(colcon_install, ros
         rng = np.random.default_rng(0)
 
         def step_until_recorder_exits() -> bool:
+            if rec.poll() is not None:
+                return True
             k = len(transitions)
             pub.publish(vector_msg("action", rng.uniform(-1, 1, 6)))
-            spin_until(client, lambda: len(transitions) > k, 10.0, "a transition after an action")
+            # the recorder may end meanwhile (and DDS may hold the step while it drops the gone reader)
+            spin_until(client, lambda: len(transitions) > k or rec.poll() is not None, 30.0, "a transition after an action")
             return rec.poll() is not None
 
         spin_until(client, step_until_recorder_exits, 120.0, "the recorder to hit the file size limit")
