@@ -7,7 +7,8 @@ and reports per old task j (j < last task):
 * ``mse_buffer``: mean squared error of head j against μ_j on the states of B_j (what Eq. 13 trains);
 * ``mse_data``: the same over all states of D_j (what the task's evaluation visits, roughly);
 * ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
-* ``return_mean``: B_j's mean trajectory return per step, against D_j's.
+* ``zero_action``, ``uniform_random``: the floors of task j over the same evaluation episodes
+  (:func:`ssrl_core.evaluate.task_floors`), beside the head's final return.
 
     .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL|Vanilla ER" --out benchmarks/results
 """
@@ -24,6 +25,7 @@ import torch
 from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
+from ssrl_core.evaluate import task_floors
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.teachers import load_or_train
 
@@ -51,6 +53,7 @@ def main() -> None:
     records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
+    floors: dict[tuple[str, int], list[dict[str, float]]] = {}
     out = []
     for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
         run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
@@ -62,6 +65,8 @@ def main() -> None:
             folders[bags] = load_task_folder(bags)
         seq, data = folders[bags]
         cfg = LearnConfig.from_dict(rec["config"])
+        if (bags, cfg.seed) not in floors:
+            floors[bags, cfg.seed] = task_floors(list(seq.tasks), data, cfg.seed, cfg.eval_episodes, cfg.max_episode_steps)
         ck = load_checkpoint(run)
         policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
         last = len(seq) - 1
@@ -76,6 +81,8 @@ def main() -> None:
                 return float(np.mean((head(states) - teacher.act_raw(states)) ** 2))
 
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
+                        "zero_action": floors[bags, cfg.seed][j]["zero action"],
+                        "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
                         "mse_buffer": mse(buf_obs), "mse_data": mse(data[j].obs),
                         "coverage": nearest_distance(norm(data[j].obs), norm(buf_obs)),
                         "buffer_states": len(buf_obs)})
@@ -83,9 +90,10 @@ def main() -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = f"replay-diagnostics-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
-    md = ["| row | seed | old task | final return | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
-          "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
-    md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | {r['mse_buffer']:.4f} | "
+    md = ["| row | seed | old task | final return | *zero action* | *uniform random* | MSE on B_j | MSE on D_j | "
+          "D_j → B_j distance | buffer states |\n", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
+    md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | *{r['zero_action']:.1f}* | "
+           f"*{r['uniform_random']:.1f}* | {r['mse_buffer']:.4f} | "
            f"{r['mse_data']:.4f} | {r['coverage']:.2f} | {r['buffer_states']} |\n" for r in out]
     summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean D_j → B_j distance |\n|---|---:|---:|---:|\n"]
     for label in rows:
