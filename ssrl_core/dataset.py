@@ -6,7 +6,8 @@ splits one or more recordings by task into ``<out>/task-<i>.mcap`` (the layout o
 :func:`ssrl_core.bag.load_task_folder`), keeping whole episodes; an episode cut by a
 switch, a restart or the end of a recording is kept up to the cut, its last transition
 marked truncated. Every file records the family, the task sequence, the quality tag and
-its provenance (the recordings with their SHA-256, who drove the robot).
+its provenance (the recordings with their SHA-256, who drove the robot, the sim_node
+settings each recording holds).
 
 The learner learns tasks in sequence order from task 0, so the recorded tasks must be
 0 .. k-1 of the recorded sequence; with ``renumber`` they become tasks 0 .. k-1 of a new
@@ -75,6 +76,15 @@ def _driver(meta: dict[str, str]) -> list[Any]:
     return found if isinstance(found, list) else [found]
 
 
+def _simulator(meta: dict[str, str]) -> list[Any]:
+    """The sim_node settings a recording holds ([] when the recorder saw none)."""
+    try:
+        found = json.loads(meta.get("simulator", "[]"))
+    except ValueError:
+        return []
+    return found if isinstance(found, list) else [found]
+
+
 def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = "recorded",
                   min_transitions: int = MIN_TRANSITIONS, renumber: bool = False) -> dict[str, Any]:
     """Split ``recordings`` by task into ``<out>/task-<i>.mcap``; a report per task.
@@ -113,7 +123,8 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
             by_task[task].append(ep)
         driver = _driver(meta)
         drivers += [d for d in driver if d not in drivers]
-        provenance.append({"recording": str(path), "sha256": _sha256(path), "driver": driver or "external"})
+        provenance.append({"recording": str(path), "sha256": _sha256(path), "driver": driver or "external",
+                           "simulator": _simulator(meta) or "unknown"})
     assert sequence is not None
     for task in first_seen:
         n = sum(len(ep) for ep in by_task[task])

@@ -11,7 +11,9 @@ replaced unless ``overwrite`` is true, and a second recorder of the same file is
 ``~/status`` (diagnostic_msgs/DiagnosticStatus, latched) reports how many messages of
 each topic were written so far. The file's ``driver`` metadata names who drove the robot:
 every checkpoint policy_node announced on ``serving_checkpoint`` (path and SHA-256), or
-``external`` when none did.
+``external`` when none did; its ``simulator`` metadata holds each distinct ``sim_settings``
+sim_node published (its parameters and MuJoCo version; several after a restart with other
+settings), or ``unknown`` when none came.
 """
 
 from __future__ import annotations
@@ -40,12 +42,14 @@ TOPIC_TYPES = {
     "active_task": (State, "lifecycle_msgs/msg/State"),
     "task_sequence": (String, "std_msgs/msg/String"),
     "serving_checkpoint": (String, "std_msgs/msg/String"),
+    "sim_settings": (String, "std_msgs/msg/String"),
 }
-_LATCHED_TOPICS = ("active_task", "task_sequence", "observation", "serving_checkpoint")
+_LATCHED_TOPICS = ("active_task", "task_sequence", "observation", "serving_checkpoint", "sim_settings")
 
 PARAMETERS = {
     "output": ("recording.mcap", "MCAP file to write"),
-    "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence", "serving_checkpoint"],
+    "topics": (["transition", "action", "joint_states", "episode", "active_task", "task_sequence", "serving_checkpoint",
+                "sim_settings"],
                f"topics to record, of: {', '.join(TOPIC_TYPES)}"),
     "quality": ("", "dataset quality tag stored in the metadata (e.g. mr, m)"),
     "overwrite": (False, "replace an existing output file (otherwise the node refuses to start)"),
@@ -71,6 +75,7 @@ class RecorderNode(Node):
         self.failed = ""
         self.sequence_json = ""
         self.drivers: list[dict] = []  # each checkpoint policy_node announced as acting, in order
+        self.simulators: list[dict] = []  # each distinct sim_settings, in order
         self.counts = {self.resolve_topic_name(t): 0 for t in topics}
         self._reported: dict[str, int] = {}
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", LATCHED)
@@ -91,7 +96,20 @@ class RecorderNode(Node):
                 self.sequence_json = deserialize_message(raw, String).data
             elif topic == "serving_checkpoint":
                 self._note_driver(deserialize_message(raw, String).data)
+            elif topic == "sim_settings":
+                self._note_simulator(deserialize_message(raw, String).data)
         return write
+
+    def _note_simulator(self, text: str) -> None:
+        try:
+            settings = json.loads(text)
+            if not isinstance(settings, dict):
+                raise ValueError
+        except ValueError:
+            self.get_logger().warn("sim_settings message is not a JSON object; not stored", throttle_duration_sec=5.0)
+            return
+        if settings not in self.simulators:
+            self.simulators.append(settings)
 
     def _note_driver(self, text: str) -> None:
         try:
@@ -126,7 +144,8 @@ class RecorderNode(Node):
     def finish(self) -> None:
         """Close the file with its metadata; safe to call twice."""
         dataset = {"recorder": "recorder_node", "quality": self.quality,
-                   "driver": json.dumps(self.drivers) if self.drivers else "external"}
+                   "driver": json.dumps(self.drivers) if self.drivers else "external",
+                   "simulator": json.dumps(self.simulators) if self.simulators else "unknown"}
         if self.sequence_json:
             try:
                 seq = json.loads(self.sequence_json)

@@ -10,6 +10,8 @@ Topics (relative names; remap or namespace as usual):
   out ``joint_states``  sensor_msgs/JointState      joint positions, velocities, actuator efforts
   out ``episode``       diagnostic_msgs/DiagnosticStatus  ``start`` / ``end`` events with return and length
   out ``task_sequence`` std_msgs/String             the task sequence as JSON (latched)
+  out ``sim_settings``  std_msgs/String             this node's parameters, dimensions and MuJoCo version as JSON
+                        (latched; recorder_node stores it as the recording's provenance)
   out/in ``active_task`` lifecycle_msgs/State       id = task index, label = task name (latched)
 Services:
   ``switch_task``  lifecycle_msgs/srv/ChangeState   transition.id = task index, transition.label = task name
@@ -22,6 +24,7 @@ import json
 import sys
 import time
 
+import mujoco
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State
@@ -78,6 +81,7 @@ class SimNode(Node):
         self.pub_joints = self.create_publisher(JointState, "joint_states", SENSOR)
         self.pub_episode = self.create_publisher(DiagnosticStatus, "episode", SENSOR)
         self.pub_sequence = self.create_publisher(String, "task_sequence", LATCHED)
+        self.pub_settings = self.create_publisher(String, "sim_settings", LATCHED)
         self.create_subscription(Float64MultiArray, "action", self._on_action, STREAM)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.pub_active = task_interfaces(self, p["serve_switch_task"], self._on_switch, self._on_active_task)
@@ -92,11 +96,17 @@ class SimNode(Node):
             self.create_timer(self.resend_period / 2, self._resend)
 
         self.pub_sequence.publish(String(data=sequence.to_json()))
+        self.pub_settings.publish(String(data=json.dumps(self._settings(p))))
         self._announce_task()
         self._publish_start()
         self.get_logger().info(
             f"{self.mode} simulation of {self.sim.task.describe()}; {len(sequence)} tasks "
             f"(obs {self.sim.obs_dim}, action {self.sim.act_dim}, dt {self.sim.env.dt:.3f} s)")
+
+    def _settings(self, parameters: dict) -> dict:
+        """What a recording needs to say where it came from (published once, latched)."""
+        return {"node": self.get_fully_qualified_name(), "parameters": dict(parameters), "mujoco": mujoco.__version__,
+                "obs_dim": self.sim.obs_dim, "act_dim": self.sim.act_dim, "dt": self.sim.env.dt}
 
     # --- inputs -----------------------------------------------------------------
     def _on_action(self, msg: Float64MultiArray) -> None:

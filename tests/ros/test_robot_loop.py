@@ -3,6 +3,9 @@ learn from the recording (learner_node builds the dataset), hot-reload the new h
 
 from __future__ import annotations
 
+import json
+
+import mujoco
 import numpy as np
 import pytest
 from lifecycle_msgs.msg import State
@@ -95,3 +98,10 @@ def test_drive_record_learn_reload_serve(colcon_install, ros_env, client, tmp_pa
     assert not failed, failed
     built = list((tmp_path / "run" / "datasets").glob("*/task-1.mcap"))
     assert len(built) == 1 and read_info(built[0]).dataset["driver"] == "external"
+    # The recording says which simulator made it; the dataset carries that on.
+    simulators = json.loads(read_info(bag).dataset["simulator"])
+    assert [s["parameters"]["family"] for s in simulators] == ["cheetah-vel"]
+    assert simulators[0]["parameters"]["max_episode_steps"] == 100 and simulators[0]["node"] == "/sim_node"
+    assert simulators[0]["mujoco"] == mujoco.__version__ and simulators[0]["act_dim"] == 6
+    provenance = json.loads(read_info(built[0]).dataset["provenance"])
+    assert [p["simulator"] for p in provenance] == [simulators]
