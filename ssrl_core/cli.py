@@ -9,7 +9,9 @@ import sys
 from pathlib import Path
 
 from ssrl_core.bag import BagError
+from ssrl_core.config import DEVICE_CHOICES as DEVICE_HELP
 from ssrl_core.flags import SCALES, add_config_args, apply, overrides
+
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
@@ -31,7 +33,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
     cfg = apply(LearnConfig.for_scale(args.scale), overrides(args, LearnConfig)).validate()
     out = args.out or default_run_dir(args.bags, cfg.method, args.scale, cfg.seed)
-    results = ContinualLearner(args.bags, out, cfg).run()
+    results = ContinualLearner(args.bags, out, cfg, device=args.device).run()
     if results.get("stopped"):
         return 1
     bwt = "–" if results["BWT"] is None else f"{results['BWT']:.1f}"
@@ -71,7 +73,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
         seeds = sorted({t.config["seed"] for t in done})
     else:
         results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
-                                                                  args.results)))
+                                                                  args.results, args.device)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
     floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"])
@@ -199,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap (default: bags/cheetah-vel/mr)")
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset (default: bench)")
     p.add_argument("--out", default="", help="run directory (default: runs/<family>-<quality>-<method>-<scale>-seed<seed>)")
+    p.add_argument("--device", default="auto", help=f"where to compute: {DEVICE_HELP} (default: auto)")
     add_config_args(p, LearnConfig)
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
@@ -211,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rows", default="", help="comma-separated row labels to run (default: every row), e.g. 'SS-RL,Finetune'")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--device", default="auto", help=f"where each trial computes: {DEVICE_HELP}; a GPU trial asks Ray "
+                   "for one GPU (default: auto, a GPU where the cluster has them)")
     p.add_argument("--cache", default="runs/cache", help="run directories and shared teachers; checkpoints stay here (default: runs/cache)")
     p.add_argument("--results", default="benchmarks/results/trials",
                    help="one small result file per finished trial, keyed by config and data content; tables are built from them "

@@ -22,6 +22,8 @@ from ssrl_core.tasks import check_family
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
            "ss-rl-no-mbts")
 """Learners of this loop: SS-RL, the baselines of the paper and the ablations (``ssrl_core.baselines``)."""
+DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
+"""Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = 30_000
 """Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
 BENCH_STEPS = 10_000

@@ -8,7 +8,9 @@ replaying the buffers B_j of earlier tasks; **Phase 2** fits the stitching model
 labels B_i's states with μ_i(s) (the replay target of OER's DBC code); then every learned
 head j ≤ i is evaluated in MuJoCo, filling a[i][j] for PER/BWT (Eq. 14).
 A checkpoint is written after every phase; a run resumes from the last one and, each
-phase being seeded from (seed, task, phase), reaches the same result.
+phase being seeded from (seed, task, phase), reaches the same result. Everything computes
+on one device (:mod:`ssrl_core.device`): the data go there once, batches are drawn there,
+and checkpoints hold CPU tensors.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from ssrl_core.baselines import TaskContext, make_method
 from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.data import TransitionArrays
+from ssrl_core.device import describe, generator, resolve_device, tensor
 from ssrl_core.evaluate import episode_returns, task_floors
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
@@ -66,13 +69,17 @@ class ReplayBatches:
     One batch of fixed size is spread over the old buffers: each sample picks a buffer j
     uniformly, then a stored state of it, so the batch mean of (π_j(s) - target)² is an
     unbiased estimate of (1/(i-1)) Σ_j E_{B_j} (π_j(s) - target)², whatever the number of tasks.
+    The buffers lie on the policy's device. The one host round trip of an update is here:
+    how many of the batch's samples fall on each buffer (kept so that CPU runs draw exactly
+    the batches they drew before devices existed).
     """
 
     def __init__(self, buffers: dict[int, tuple[np.ndarray, np.ndarray]], policy: MultiHeadPolicy, task: int):
         olds = sorted(j for j in buffers if j < task)
         self.heads = olds
-        self.obs = [torch.from_numpy(policy.normalizers[j](buffers[j][0])) for j in olds]
-        self.targets = [torch.as_tensor(buffers[j][1], dtype=torch.float32) for j in olds]
+        self.device = next(policy.parameters()).device
+        self.obs = [tensor(policy.normalizers[j](buffers[j][0]), self.device) for j in olds]
+        self.targets = [tensor(buffers[j][1], self.device) for j in olds]
 
     def __bool__(self) -> bool:
         return bool(self.heads)
@@ -80,14 +87,14 @@ class ReplayBatches:
     def loss(self, policy: MultiHeadPolicy, batch_size: int, gen: torch.Generator) -> torch.Tensor:
         """Mean squared error of the sampled replay batch (zero when there is no old buffer)."""
         if not self.heads:
-            return torch.zeros(())
-        which = torch.randint(len(self.heads), (batch_size,), generator=gen)
-        total = torch.zeros(())
+            return torch.zeros((), device=self.device)
+        which = torch.randint(len(self.heads), (batch_size,), generator=gen, device=self.device)
+        total = torch.zeros((), device=self.device)
         for k, j in enumerate(self.heads):
             n = int((which == k).sum())
             if n == 0:
                 continue
-            i = torch.randint(len(self.obs[k]), (n,), generator=gen)
+            i = torch.randint(len(self.obs[k]), (n,), generator=gen, device=self.device)
             total = total + ((policy(self.obs[k][i], j) - self.targets[k][i]) ** 2).sum()
         return total / (batch_size * self.targets[0].shape[1])
 
@@ -119,12 +126,16 @@ class ContinualLearner:
             ``teachers/`` beside ``run_dir``.
         data: the folder's (sequence, per-task transitions) when already read (a Ray trial gets
             them from the object store); ``bags`` then only names them.
+        device: ``auto`` (a CUDA GPU when there is one), ``cpu`` or ``cuda[:N]``; where this
+            run computes, not part of its config (a run may resume on another device).
     """
 
     def __init__(self, bags: str | Path, run_dir: str | Path, cfg: LearnConfig, on_event: Event | None = None,
                  should_stop: Callable[[], bool] | None = None, progress: bool = True,
-                 teacher_cache: str | Path | None = None, data: tuple[Any, list[TransitionArrays]] | None = None):
+                 teacher_cache: str | Path | None = None, data: tuple[Any, list[TransitionArrays]] | None = None,
+                 device: str | torch.device = "auto"):
         self.cfg = cfg.validate()
+        self.device = resolve_device(device)
         self.teacher_cache = Path(teacher_cache) if teacher_cache is not None else Path(run_dir).parent / "teachers"
         self.sequence, self.data = data if data is not None else load_task_folder(bags)
         self.bags = str(bags)
@@ -136,7 +147,7 @@ class ContinualLearner:
         self.obs_dim = int(self.data[0].obs.shape[1])
         self.act_dim = int(self.data[0].actions.shape[1])
         self.trajectories = [split_trajectories(d, cfg.segment_length) for d in self.data]
-        self.method = make_method(cfg, self.obs_dim, self.act_dim) if cfg.method != "multitask" else None
+        self.method = make_method(cfg, self.obs_dim, self.act_dim, self.device) if cfg.method != "multitask" else None
         self.stopped = False
         self._last_curve = ""
 
@@ -186,7 +197,7 @@ class ContinualLearner:
         res = ck["results"]
         state = RunState(
             task=ck["progress"]["task"], phase=ck["progress"]["phase"],
-            policy=MultiHeadPolicy.from_checkpoint_state(ck["policy"]),
+            policy=MultiHeadPolicy.from_checkpoint_state(ck["policy"]).to_device(self.device),
             buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
             matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
             stitching=res["stitching"], timings=res["timings"], teachers=json.loads(res.get("teachers", "{}")),
@@ -227,7 +238,8 @@ class ContinualLearner:
         state = self._restore()
         if state is None:
             set_seed(_phase_seed(self.cfg.seed, 0, 0))
-            state = RunState(task=0, phase=0, policy=MultiHeadPolicy(self.obs_dim, self.act_dim, self.cfg.policy_hidden))
+            policy = MultiHeadPolicy(self.obs_dim, self.act_dim, self.cfg.policy_hidden).to_device(self.device)
+            state = RunState(task=0, phase=0, policy=policy)
         if self.cfg.method == "multitask":
             if state.phase < 1:
                 self._multitask(state)
@@ -296,9 +308,9 @@ class ContinualLearner:
 
     def _tensors(self, task: int, norm: Normalizer):
         d: TransitionArrays = self.data[task]
-        return (torch.from_numpy(norm(d.obs)), torch.as_tensor(d.actions, dtype=torch.float32),
-                torch.as_tensor(d.rewards, dtype=torch.float32), torch.from_numpy(norm(d.next_obs)),
-                torch.as_tensor(d.terminated, dtype=torch.float32))
+        dev = self.device
+        return (tensor(norm(d.obs), dev), tensor(d.actions, dev), tensor(d.rewards, dev), tensor(norm(d.next_obs), dev),
+                tensor(d.terminated, dev))
 
     def _context(self, state: RunState, task: int, phase: int, tensors: tuple | None = None, **extra: Any) -> TaskContext:
         """What the method's hooks see of ``task`` (its head exists from phase 1 on)."""
@@ -306,18 +318,21 @@ class ContinualLearner:
         o, a, *_ = tensors or self._tensors(task, state.policy.normalizers[task])
         return TaskContext(task=task, n_tasks=len(self.sequence), steps=self.cfg.steps, batch_size=self.cfg.batch_size,
                            obs=o, actions=a, trajectories=self.trajectories[task],
-                           generator=torch.Generator().manual_seed(_phase_seed(self.cfg.seed, task, 10 + phase)),
-                           seed=_phase_seed(self.cfg.seed, task, phase), max_episode_steps=self.cfg.max_episode_steps, **extra)
+                           generator=generator(self.device, _phase_seed(self.cfg.seed, task, 10 + phase)),
+                           seed=_phase_seed(self.cfg.seed, task, phase), max_episode_steps=self.cfg.max_episode_steps,
+                           device=self.device, **extra)
 
     def _teacher(self, task: int, progress: bool = False) -> Teacher | None:
         """μ_task: the shared cached teacher (sequential) or the one this run trained (joint); None when stopped."""
         cfg = self.cfg
         if cfg.schedule == "joint":
-            model = TD3BC(self.obs_dim, self.act_dim, cfg.teacher)
-            model.load_state_dict(torch.load(self.run_dir / "teachers" / f"task{task}.pt", weights_only=True))
+            model = TD3BC(self.obs_dim, self.act_dim, cfg.teacher, self.device)
+            model.load_state_dict(torch.load(self.run_dir / "teachers" / f"task{task}.pt", map_location="cpu",
+                                             weights_only=True))
             return Teacher(model, Normalizer.fit(self.data[task].obs), {})
         bar = self._bar(cfg.teacher_steps, f"task {task + 1} teacher μ") if progress else None
-        return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg, bar, self.should_stop)
+        return load_or_train(self.teacher_cache, self.data[task], self.sequence[task], cfg, bar, self.should_stop,
+                             device=self.device)
 
     def _phase1(self, state: RunState, task: int) -> None:
         """Algorithm 1, Phase 1: the teacher μ_i on D_i and π by Eq. (13) (plus the method's terms).
@@ -333,7 +348,7 @@ class ContinualLearner:
             policy.add_head(task, norm)
         joint = cfg.schedule == "joint"
         if joint:
-            teacher = Teacher(TD3BC(self.obs_dim, self.act_dim, cfg.teacher), norm, {})
+            teacher = Teacher(TD3BC(self.obs_dim, self.act_dim, cfg.teacher, self.device), norm, {})
         else:
             loaded = self._teacher(task, progress=True)
             if loaded is None:
@@ -346,12 +361,12 @@ class ContinualLearner:
         o, a, r, o2, d = self._tensors(task, norm)
         lam = cfg.lambda_r if method.rehearsal else 0.0
         replay = ReplayBatches(state.buffers, policy, task) if lam > 0 else None
-        gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, task, 1))
+        gen = generator(self.device, _phase_seed(cfg.seed, task, 1))
         bar = self._bar(cfg.steps, f"task {task + 1} phase 1 (distil π)")
         offset = task * cfg.steps
 
         def update(train_teacher: bool) -> None:
-            i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+            i = torch.randint(len(o), (cfg.batch_size,), generator=gen, device=self.device)
             if train_teacher:
                 teacher.model.update(o[i], a[i], r[i], o2[i], d[i])
             loss = ((policy(o[i], task) - teacher.act_normalised(o[i])) ** 2).mean()  # Eq. (13), first term
@@ -381,7 +396,7 @@ class ContinualLearner:
         method.end_phase1(policy, ctx)
         if joint:
             (self.run_dir / "teachers").mkdir(parents=True, exist_ok=True)
-            torch.save(teacher.model.state_dict(), self.run_dir / "teachers" / f"task{task}.pt")
+            torch.save({k: v.cpu() for k, v in teacher.model.state_dict().items()}, self.run_dir / "teachers" / f"task{task}.pt")
 
     def _curve_point(self, state: RunState, global_step: int, upto: int, start: MultiHeadPolicy | None = None) -> None:
         """Fig. 2's points (every learned head's return) and the forgetting diagnostics beside them.
@@ -454,7 +469,7 @@ class ContinualLearner:
         joint = cfg.schedule == "joint"
         if joint:
             set_seed(_phase_seed(cfg.seed, 0, 1))
-            teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher) for _ in range(n)]
+            teachers = [TD3BC(self.obs_dim, self.act_dim, cfg.teacher, self.device) for _ in range(n)]
         else:
             loaded = [self._teacher(j, progress=True) for j in range(n)]
             if any(t is None for t in loaded):
@@ -467,7 +482,7 @@ class ContinualLearner:
             policy.add_head(j, norms[j])
         data = [self._tensors(j, norms[j]) for j in range(n)]
         opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr, fused=True)
-        gen = torch.Generator().manual_seed(_phase_seed(cfg.seed, 0, 1))
+        gen = generator(self.device, _phase_seed(cfg.seed, 0, 1))
         total = cfg.steps * n
         bar = self._bar(total, "multitask")
         start = time.time()
@@ -479,11 +494,11 @@ class ContinualLearner:
             if joint:
                 k = (step - 1) % n  # round robin: every teacher gets `steps` updates
                 o, a, r, o2, d = data[k]
-                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+                i = torch.randint(len(o), (cfg.batch_size,), generator=gen, device=self.device)
                 teachers[k].update(o[i], a[i], r[i], o2[i], d[i])
-            loss = torch.zeros(())
+            loss = torch.zeros((), device=self.device)
             for j, (o, *_rest) in enumerate(data):
-                i = torch.randint(len(o), (cfg.batch_size,), generator=gen)
+                i = torch.randint(len(o), (cfg.batch_size,), generator=gen, device=self.device)
                 loss = loss + ((policy(o[i], j) - teachers[j].act(o[i])) ** 2).mean() / n
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -512,7 +527,7 @@ class ContinualLearner:
                    "floors": floors, "task_floors": floor,
                    "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
                    "stitching": state.stitching, "timings": state.timings, "teachers": state.teachers,
-                   "diagnostics": state.diagnostics,
+                   "diagnostics": state.diagnostics, "device": describe(self.device),
                    "config": self.cfg.to_dict()}
         (self.run_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         beside = ", ".join(f"{k} {v:.1f}" for k, v in floors.items())

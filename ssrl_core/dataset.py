@@ -33,7 +33,8 @@ MIN_TRANSITIONS = 256
 """Fewest transitions of a task worth learning from: one bench batch."""
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, read in blocks."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -86,8 +87,11 @@ def _simulator(meta: dict[str, str]) -> list[Any]:
 
 
 def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = "recorded",
-                  min_transitions: int = MIN_TRANSITIONS, renumber: bool = False) -> dict[str, Any]:
+                  min_transitions: int = MIN_TRANSITIONS, renumber: bool = False,
+                  digests: list[str] | None = None) -> dict[str, Any]:
     """Split ``recordings`` by task into ``<out>/task-<i>.mcap``; a report per task.
+
+    ``digests`` are the recordings' :func:`file_sha256` when the caller has them already.
 
     Raises:
         ValueError: recordings of different families or sequences, a task with fewer
@@ -107,7 +111,7 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
     drivers: list[Any] = []
     provenance: list[dict[str, Any]] = []
     n_episodes = 0
-    for path in paths:
+    for k, path in enumerate(paths):
         seq, episodes, meta = _read(path, n_episodes)
         n_episodes += len(episodes)
         if sequence is None:
@@ -123,7 +127,7 @@ def build_dataset(recordings: list[str | Path], out: str | Path, quality: str = 
             by_task[task].append(ep)
         driver = _driver(meta)
         drivers += [d for d in driver if d not in drivers]
-        provenance.append({"recording": str(path), "sha256": _sha256(path), "driver": driver or "external",
+        provenance.append({"recording": str(path), "sha256": digests[k] if digests else file_sha256(path), "driver": driver or "external",
                            "simulator": _simulator(meta) or "unknown"})
     assert sequence is not None
     for task in first_seen:

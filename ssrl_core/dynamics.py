@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from ssrl_core.config import DynamicsConfig
+from ssrl_core.device import generator, host, tensor
 from ssrl_core.networks import EnsembleMLP
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -70,23 +71,22 @@ def credible(ensemble: GaussianEnsemble, obs: torch.Tensor, candidate: torch.Ten
 
 
 def train_ensemble(obs: np.ndarray, next_obs: np.ndarray, cfg: DynamicsConfig, seed: int = 0,
-                   progress=None) -> tuple[GaussianEnsemble, dict[str, float]]:
-    """Fit the ensemble by Eq. (1) with early stopping; returns it and training statistics."""
-    gen = torch.Generator().manual_seed(seed)
+                   progress=None, device: torch.device = torch.device("cpu")) -> tuple[GaussianEnsemble, dict[str, float]]:
+    """Fit the ensemble by Eq. (1) with early stopping on ``device``; returns it and training statistics."""
+    gen = generator(device, seed)
     torch.manual_seed(seed)
     n = len(obs)
-    perm = torch.randperm(n, generator=gen)
+    perm = torch.randperm(n, generator=gen, device=device)
     n_hold = max(1, int(n * cfg.holdout)) if n > 10 else 0
     hold, train = perm[:n_hold], perm[n_hold:]
-    o = torch.as_tensor(obs, dtype=torch.float32)
-    no = torch.as_tensor(next_obs, dtype=torch.float32)
-    model = GaussianEnsemble(obs.shape[1], cfg, obs[train.numpy()], next_obs[train.numpy()])
+    o, no = tensor(obs, device), tensor(next_obs, device)
+    model = GaussianEnsemble(obs.shape[1], cfg, obs[host(train)], next_obs[host(train)]).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
-    best = torch.full((cfg.members,), float("inf"))
+    best = torch.full((cfg.members,), float("inf"), device=device)
     best_state = copy.deepcopy(model.state_dict())
     stale, updates = 0, 0
     for updates in range(1, cfg.max_updates + 1):
-        idx = train[torch.randint(len(train), (cfg.members, cfg.batch_size), generator=gen)]
+        idx = train[torch.randint(len(train), (cfg.members, cfg.batch_size), generator=gen, device=device)]
         mean, log_std = model.predict(o[idx])  # [E, B, d]: each member its own batch
         y = model._target(o[idx], no[idx])
         loss = ((((mean - y) ** 2) * torch.exp(-2 * log_std) + 2 * log_std).sum(-1).mean(-1)).sum()

@@ -38,8 +38,15 @@ class MultiHeadPolicy(nn.Module):
         """Create head ``task`` (a new task starts) with its dataset's normalisation."""
         if str(task) in self.heads:
             raise ValueError(f"the policy already has a head for task {task}")
-        self.heads[str(task)] = nn.Linear(self.hidden[-1], self.act_dim)
+        device = next(self.trunk.parameters()).device
+        self.heads[str(task)] = nn.Linear(self.hidden[-1], self.act_dim).to(device)  # initialised on the CPU
         self.normalizers[task] = normalizer
+
+    def to_device(self, device: torch.device) -> "MultiHeadPolicy":
+        """Move the weights and PackNet's ownership masks to ``device`` (in place; returns self)."""
+        self.to(device)
+        self.trunk_owner = {k: v.to(device) for k, v in self.trunk_owner.items()}
+        return self
 
     def head(self, task: int) -> nn.Module:
         """Head module of ``task``; ValueError naming the known heads otherwise."""
@@ -62,7 +69,7 @@ class MultiHeadPolicy(nn.Module):
             owner = self.trunk_owner.get(names[k]) if k < len(names) else None
             if owner is not None:
                 w[owner > task] = 0.0
-            weights.append((w.numpy().T.copy(), m.bias.detach().numpy().copy()))
+            weights.append((w.cpu().numpy().T.copy(), m.bias.detach().cpu().numpy().copy()))
 
         def act(obs: np.ndarray) -> np.ndarray:
             x = norm(obs)

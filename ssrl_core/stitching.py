@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from ssrl_core.config import MBTSConfig
+from ssrl_core.device import generator, host, tensor
 from ssrl_core.dynamics import GaussianEnsemble, credible, train_ensemble
 
 from ssrl_core.networks import EnsembleMLP, mlp, soft_update
@@ -55,7 +56,7 @@ class InverseCVAE(nn.Module):
     @torch.no_grad()
     def action(self, s: torch.Tensor, s2: torch.Tensor) -> torch.Tensor:
         """argmax_a p(a | s, s') approximated by decoding the prior mean."""
-        return self.decoder(torch.cat([s, s2, torch.zeros(len(s), self.latent)], -1))
+        return self.decoder(torch.cat([s, s2, torch.zeros(len(s), self.latent, device=s.device)], -1))
 
 
 class RewardGAN(nn.Module):
@@ -69,7 +70,7 @@ class RewardGAN(nn.Module):
         self.r_mean, self.r_std = float(r_mean), float(max(r_std, 1e-6))
 
     def generate(self, sas: torch.Tensor) -> torch.Tensor:
-        z = torch.randn(len(sas), self.z_dim)
+        z = torch.randn(len(sas), self.z_dim, device=sas.device)
         return self.generator(torch.cat([z, sas], -1)).squeeze(-1)
 
     @torch.no_grad()
@@ -102,9 +103,13 @@ class MBTSModels:
             "obs_mean": torch.as_tensor(self.obs_mean), "obs_std": torch.as_tensor(self.obs_std), "stats": self.stats,
         }
 
+    @property
+    def device(self) -> torch.device:
+        return self.dynamics.s_mean.device
+
     @staticmethod
-    def from_state(state: dict, cfg: MBTSConfig) -> "MBTSModels":
-        """Inverse of :meth:`state`."""
+    def from_state(state: dict, cfg: MBTSConfig, device: torch.device = torch.device("cpu")) -> "MBTSModels":
+        """Inverse of :meth:`state`, the models on ``device``."""
         obs_dim, act_dim = state["dims"]
         mean, std = state["obs_mean"].numpy(), state["obs_std"].numpy()
         zeros = np.zeros((2, obs_dim))
@@ -116,10 +121,10 @@ class MBTSModels:
         cvae.load_state_dict(state["cvae"])
         gan = RewardGAN(obs_dim, act_dim, cfg.gan_hidden, *state["r_stats"])
         gan.load_state_dict(state["gan"])
-        return MBTSModels(dyn, value, cvae, gan, mean, std, dict(state["stats"]))
+        return MBTSModels(dyn.to(device), value.to(device), cvae.to(device), gan.to(device), mean, std, dict(state["stats"]))
 
     def norm(self, obs: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor((obs - self.obs_mean) / self.obs_std, dtype=torch.float32)
+        return tensor((obs - self.obs_mean) / self.obs_std, self.device)
 
     @torch.no_grad()
     def v(self, obs_n: torch.Tensor) -> torch.Tensor:
@@ -128,31 +133,32 @@ class MBTSModels:
 
 
 def _batches(n: int, size: int, gen: torch.Generator) -> torch.Tensor:
-    return torch.randint(n, (size,), generator=gen)
+    return torch.randint(n, (size,), generator=gen, device=gen.device)
 
 
-def train_mbts(trajs: list[Trajectory], cfg: MBTSConfig, seed: int = 0, progress=None) -> MBTSModels:
-    """Phase 2 of Algorithm 1: fit dynamics (Eq. 1), V (Eq. 3), the reward WGAN (Eqs. 4-5), the CVAE (Eq. 6)."""
+def train_mbts(trajs: list[Trajectory], cfg: MBTSConfig, seed: int = 0, progress=None,
+               device: torch.device = torch.device("cpu")) -> MBTSModels:
+    """Phase 2 of Algorithm 1 on ``device``: fit dynamics (Eq. 1), V (Eq. 3), the reward WGAN (Eqs. 4-5), the CVAE (Eq. 6).
+
+    Every model is initialised on the CPU and moved, so the initial weights do not depend on the device."""
     obs = np.concatenate([t.obs for t in trajs])
     act = np.concatenate([t.actions for t in trajs])
     rew = np.concatenate([t.rewards for t in trajs])
     nxt = np.concatenate([t.next_obs for t in trajs])
     done = np.concatenate([t.terminals for t in trajs]).astype(np.float32)
     mean, std = obs.mean(0), np.maximum(obs.std(0), 1e-3)
-    gen = torch.Generator().manual_seed(seed)
+    gen = generator(device, seed)
     torch.manual_seed(seed)
-    dyn, dyn_stats = train_ensemble(obs, nxt, cfg.dynamics, seed, progress)
-    s = torch.as_tensor((obs - mean) / std, dtype=torch.float32)
-    s2 = torch.as_tensor((nxt - mean) / std, dtype=torch.float32)
-    a = torch.as_tensor(act, dtype=torch.float32)
-    r = torch.as_tensor(rew, dtype=torch.float32)
-    d = torch.as_tensor(done)
+    dyn, dyn_stats = train_ensemble(obs, nxt, cfg.dynamics, seed, progress, device)
+    s, s2 = tensor((obs - mean) / std, device), tensor((nxt - mean) / std, device)
+    a, r = tensor(act, device), tensor(rew, device)
+    d = torch.as_tensor(done).to(device)
     n = len(obs)
 
-    value = EnsembleMLP(2, obs.shape[1], 1, cfg.value_hidden)
+    value = EnsembleMLP(2, obs.shape[1], 1, cfg.value_hidden).to(device)
     value_target = copy.deepcopy(value).requires_grad_(False)
     opt = torch.optim.Adam(value.parameters(), lr=3e-4)
-    v_loss = torch.tensor(0.0)
+    v_loss = torch.tensor(0.0, device=device)
     for _ in range(cfg.value_updates):
         i = _batches(n, 256, gen)
         with torch.no_grad():
@@ -165,9 +171,9 @@ def train_mbts(trajs: list[Trajectory], cfg: MBTSConfig, seed: int = 0, progress
         if progress is not None:
             progress(1)
 
-    cvae = InverseCVAE(obs.shape[1], act.shape[1], cfg.cvae_hidden)
+    cvae = InverseCVAE(obs.shape[1], act.shape[1], cfg.cvae_hidden).to(device)
     opt = torch.optim.Adam(cvae.parameters(), lr=1e-4)
-    c_loss = torch.tensor(0.0)
+    c_loss = torch.tensor(0.0, device=device)
     for _ in range(cfg.cvae_updates):
         i = _batches(n, 100, gen)
         c_loss = cvae.loss(s[i], a[i], s2[i])
@@ -177,11 +183,11 @@ def train_mbts(trajs: list[Trajectory], cfg: MBTSConfig, seed: int = 0, progress
         if progress is not None:
             progress(1)
 
-    gan = RewardGAN(obs.shape[1], act.shape[1], cfg.gan_hidden, float(r.mean()), float(r.std()) if n > 1 else 1.0)
+    gan = RewardGAN(obs.shape[1], act.shape[1], cfg.gan_hidden, float(r.mean()), float(r.std()) if n > 1 else 1.0).to(device)
     r_std = (r - gan.r_mean) / gan.r_std
     opt_g = torch.optim.Adam(gan.generator.parameters(), lr=1e-4, betas=(0.5, 0.999))
     opt_d = torch.optim.Adam(gan.critic.parameters(), lr=1e-4, betas=(0.5, 0.999))
-    g_loss = d_loss = torch.tensor(0.0)
+    g_loss = d_loss = torch.tensor(0.0, device=device)
     for _ in range(cfg.gan_updates):
         for _ in range(5):
             i = _batches(n, 256, gen)
@@ -190,7 +196,7 @@ def train_mbts(trajs: list[Trajectory], cfg: MBTSConfig, seed: int = 0, progress
                 fake = gan.generate(sas)
             real_score = gan.critic(torch.cat([sas, r_std[i, None]], -1)).mean()
             fake_score = gan.critic(torch.cat([sas, fake[:, None]], -1)).mean()
-            eps = torch.rand(len(i), 1)
+            eps = torch.rand(len(i), 1, device=device)
             mix = (eps * r_std[i, None] + (1 - eps) * fake[:, None]).requires_grad_(True)
             grad = torch.autograd.grad(gan.critic(torch.cat([sas, mix], -1)).sum(), mix, create_graph=True)[0]
             # Eq. (5) as a minimisation: the critic scores data high and generated rewards low.
@@ -234,8 +240,9 @@ def _stitch_table(trajs: list[Trajectory], models: MBTSModels, k: int) -> tuple[
     successor = np.arange(len(obs)) + 1
     successor[starts + lengths - 1] = -1
     s, s2 = models.norm(obs), models.norm(nxt)
-    raw = torch.as_tensor(obs, dtype=torch.float32)  # the dynamics model normalises internally
-    raw_next = torch.as_tensor(nxt, dtype=torch.float32)
+    dev = models.device
+    raw = tensor(obs, dev)  # the dynamics model normalises internally
+    raw_next = tensor(nxt, dev)
     k = min(k, len(obs) - 1)
     target = np.full(len(obs), -1)
     if k < 1:
@@ -246,8 +253,8 @@ def _stitch_table(trajs: list[Trajectory], models: MBTSModels, k: int) -> tuple[
         hi = min(lo + 2048, len(obs))
         dist = torch.cdist(s2[lo:hi], s)
         nbr = dist.topk(k + 1, largest=False).indices  # [b, k+1]
-        rows = torch.arange(lo, hi)
-        valid = nbr != torch.as_tensor(successor[lo:hi])[:, None]
+        rows = torch.arange(lo, hi, device=dev)
+        valid = nbr != torch.as_tensor(successor[lo:hi]).to(dev)[:, None]
         valid &= nbr != rows[:, None]
         b, kk = nbr.shape
         admissible = valid & (v_all[nbr] > v_orig[rows, None])  # Principle 2 first: it is cheap
@@ -258,14 +265,14 @@ def _stitch_table(trajs: list[Trajectory], models: MBTSModels, k: int) -> tuple[
         score = torch.where(admissible, v_all[nbr], torch.full_like(v_all[nbr], -torch.inf))
         best = score.argmax(1)
         has = admissible.any(1)
-        target[lo:hi] = torch.where(has, nbr[torch.arange(b), best], torch.full_like(best, -1)).numpy()
+        target[lo:hi] = host(torch.where(has, nbr[torch.arange(b, device=dev), best], torch.full_like(best, -1)))
     act = np.zeros((len(obs), trajs[0].actions.shape[1]), dtype=np.float64)
     rew = np.zeros(len(obs))
     idx = np.flatnonzero(target >= 0)
     if len(idx):
         a_new = models.cvae.action(s[idx], s[target[idx]])
-        act[idx] = a_new.numpy()
-        rew[idx] = models.gan.reward(s[idx], a_new, s[target[idx]]).numpy()
+        act[idx] = host(a_new)
+        rew[idx] = host(models.gan.reward(s[idx], a_new, s[target[idx]]))
     return target, act, rew, successor
 
 

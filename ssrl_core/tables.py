@@ -132,8 +132,8 @@ def existing_results(trials: list[Trial], results_dir: str | Path) -> tuple[list
 
 
 def run_trial(trial: Trial, cache: str, data: Any = None, teachers: dict[str, bytes] | None = None,
-              key: str | None = None) -> dict[str, Any]:
-    """Run one trial into ``<cache>/<key>`` (resuming there) and return its results.
+              key: str | None = None, device: str = "auto") -> dict[str, Any]:
+    """Run one trial into ``<cache>/<key>`` (resuming there) on ``device`` and return its results.
 
     On a Ray worker the trial opens no path of the driver's machine: ``data`` is the data
     folder as the driver read it, ``teachers`` the shared teachers' files (written into this
@@ -149,7 +149,7 @@ def run_trial(trial: Trial, cache: str, data: Any = None, teachers: dict[str, by
         _write_once(teacher_dir / name, blob)
     start = time.time()
     results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False,
-                               teacher_cache=teacher_dir, data=data).run()
+                               teacher_cache=teacher_dir, data=data, device=device).run()
     return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node()}
 
 
@@ -163,7 +163,7 @@ def _write_once(path: Path, blob: bytes) -> None:
     tmp.replace(path)
 
 
-def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = None
+def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = None, device: str = "auto"
                    ) -> tuple[list[dict[str, Any]], dict[str, bytes]]:
     """Every task's shared teacher μ_i for one seed's config, into ``<cache>/teachers``: their records and files.
 
@@ -179,7 +179,7 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = No
     seq, tasks = data if data is not None else load_task_folder(bags)
     infos, files = [], {}
     for task, d in zip(seq.tasks, tasks):
-        t = load_or_train(Path(cache) / "teachers", d, task, cfg)
+        t = load_or_train(Path(cache) / "teachers", d, task, cfg, device=device)
         assert t is not None
         infos.append(t.info)
         files[f"{t.info['key']}.pt"] = (Path(cache) / "teachers" / f"{t.info['key']}.pt").read_bytes()
@@ -188,7 +188,7 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = No
 
 def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
     keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "diagnostics",
-            "trial_wall_s", "host")
+            "trial_wall_s", "host", "device")
     record = {"key": trial.key, "label": trial.label, "data": folder_hash(trial.bags),
               "bags": f"{Path(trial.bags).parent.name}/{Path(trial.bags).name}", "config": trial.config,
               **{k: results.get(k) for k in keep}}
@@ -199,12 +199,25 @@ def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]
     tmp.replace(path)
 
 
+def _ray_device(device: str, resources: dict[str, float]) -> tuple[int, str]:
+    """(GPUs each Ray task asks for, the device it computes on) for ``device`` on a cluster with ``resources``."""
+    text = device.strip().lower()
+    has_gpu = resources.get("GPU", 0) >= 1
+    if text == "cpu" or (text == "auto" and not has_gpu):
+        return 0, "cpu"
+    if text == "auto" or text == "cuda" or text.startswith("cuda:"):
+        if not has_gpu:
+            raise ValueError(f"device {device!r} asked for, but the Ray cluster has no GPU (use auto or cpu)")
+        return 1, "cuda"  # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU
+    raise ValueError(f"unknown device {device!r}; expected auto, cpu, cuda or cuda:N")
+
+
 class TrialsFailed(ValueError):
     """Some trials of a grid raised; the others finished and their result files are written."""
 
 
 def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cpus: int | None = None,
-             results_dir: str | Path | None = None) -> list[dict[str, Any]]:
+             results_dir: str | Path | None = None, device: str = "auto") -> list[dict[str, Any]]:
     """Run the trials whose result file is missing as Ray tasks; return every trial's results in order.
 
     The driver reads each data folder once and puts it in Ray's object store; the shared
@@ -214,7 +227,8 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
     filesystem). Each result comes back and its file is written as soon as the trial ends. A
     worker that dies is retried (twice); a trial that raises is reported by name and the others
     go on (:class:`TrialsFailed` at the end). A live line gives done / running / waiting, the
-    time so far and an estimate of the time left.
+    time so far and an estimate of the time left. With ``device`` auto (where the cluster has
+    GPUs) or cuda, each Ray task asks for one GPU, which Ray makes its ``cuda:0``.
     """
     import ray
 
@@ -246,8 +260,9 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
                     teacher_jobs.setdefault(job, (t.bags, c))
                     job_of[t.key] = job
             start = time.time()
-            remote_teachers = ray.remote(num_cpus=1, max_retries=2)(train_teachers)
-            refs = {job: remote_teachers.remote(b, c, cache, data[b]) for job, (b, c) in teacher_jobs.items()}
+            gpus, where = _ray_device(device, ray.cluster_resources())
+            remote_teachers = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=2)(train_teachers)
+            refs = {job: remote_teachers.remote(b, c, cache, data[b], where) for job, (b, c) in teacher_jobs.items()}
             teacher_files = {}
             for job, ref in refs.items():
                 _, files = ray.get(ref)
@@ -255,8 +270,8 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
                     _write_once(Path(cache) / "teachers" / name, blob)
                 teacher_files[job] = ray.put(files)
             log.info("shared teachers of %d seed(s) ready in %.0f s", len(teacher_jobs), time.time() - start)
-            remote = ray.remote(num_cpus=1, max_retries=2)(run_trial)
-            pending = {remote.remote(t, cache, data[t.bags], teacher_files.get(job_of.get(t.key)), keys[t.key]): t
+            remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=2)(run_trial)
+            pending = {remote.remote(t, cache, data[t.bags], teacher_files.get(job_of.get(t.key)), keys[t.key], where): t
                        for t in todo}
             start, finished = time.time(), 0
             cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))

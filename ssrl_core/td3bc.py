@@ -2,7 +2,8 @@
 
 Actor loss ``-λ·Q(s, μ(s)) + (μ(s) - a)²`` with ``λ = α / mean|Q|`` (α = 2.5); critics
 by clipped double-Q with target policy smoothing; defaults of the TD3+BC code OER uses. The twin
-critics are one batched :class:`~ssrl_core.networks.EnsembleMLP`.
+critics are one batched :class:`~ssrl_core.networks.EnsembleMLP`. An update leaves its
+losses on the device (no host round trip); ``float()`` them where they are logged.
 """
 
 from __future__ import annotations
@@ -19,28 +20,30 @@ from ssrl_core.networks import EnsembleMLP, mlp, soft_update
 
 @dataclass(frozen=True)
 class TD3BCLosses:
-    """Losses of one update (actor values are those of the last actor update)."""
+    """Losses of one update, 0-d tensors on the model's device (actor values: those of the last actor update)."""
 
-    critic: float
-    actor: float
-    bc: float
-    q_mean: float
+    critic: torch.Tensor
+    actor: torch.Tensor
+    bc: torch.Tensor
+    q_mean: torch.Tensor
 
 
 class TD3BC(nn.Module):
     """Teacher μ_i and critics Q_i for one task (inputs are normalised states)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, cfg: TD3BCConfig = TD3BCConfig()):
+    def __init__(self, obs_dim: int, act_dim: int, cfg: TD3BCConfig = TD3BCConfig(),
+                 device: torch.device | str = "cpu"):
         super().__init__()
         self.cfg = cfg
-        self.actor = mlp(obs_dim, act_dim, cfg.hidden, nn.Tanh())
-        self.critic = EnsembleMLP(2, obs_dim + act_dim, 1, cfg.hidden)
+        self.actor = mlp(obs_dim, act_dim, cfg.hidden, nn.Tanh()).to(device)  # initialised on the CPU, then moved
+        self.critic = EnsembleMLP(2, obs_dim + act_dim, 1, cfg.hidden).to(device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.steps = 0
-        self._last = (0.0, 0.0, 0.0)
+        zero = torch.zeros((), device=device)
+        self._last = (zero, zero, zero)
 
     def update(self, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, next_obs: torch.Tensor,
                done: torch.Tensor) -> TD3BCLosses:
@@ -70,8 +73,8 @@ class TD3BC(nn.Module):
             self.actor_opt.step()
             soft_update(self.actor_target, self.actor, cfg.tau)
             soft_update(self.critic_target, self.critic, cfg.tau)
-            self._last = (actor_loss.item(), bc.item(), q_pi.mean().item())
-        return TD3BCLosses(critic_loss.item(), *self._last)
+            self._last = (actor_loss.detach(), bc.detach(), q_pi.mean().detach())
+        return TD3BCLosses(critic_loss.detach(), *self._last)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:

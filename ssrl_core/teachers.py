@@ -6,7 +6,8 @@ policy to our multi-head neural network through supervised learning"; OER's
 ``clone_finish``). A teacher depends only on the task's data, the seed and the teacher
 settings, so it is cached under a hash of exactly those (:func:`teacher_key`): every
 method of a table distils the same, bit-identical μ_i, and the comparison measures only
-what each method does to protect old tasks.
+what each method does to protect old tasks. The device is not part of the key: a cache
+file holds CPU tensors and loads onto any device.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import torch
 
 from ssrl_core.config import LearnConfig, TD3BCConfig
 from ssrl_core.data import TransitionArrays
+from ssrl_core.device import generator, host, resolve_device, tensor
 from ssrl_core.evaluate import episode_returns
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.tasks import TaskSpec
@@ -61,24 +63,25 @@ def _key(digest: str, teacher: TD3BCConfig, steps: int, batch_size: int, seed: i
 
 def train_teacher(d: TransitionArrays, teacher: TD3BCConfig, steps: int, batch_size: int, seed: int,
                   progress: Callable[[int], Any] | None = None, should_stop: Callable[[], bool] | None = None,
-                  on_update: Callable[[int, TD3BC], None] | None = None) -> TD3BC | None:
-    """TD3+BC on D (states normalised by D's statistics) for ``steps`` updates; None when stopped.
+                  on_update: Callable[[int, TD3BC], None] | None = None,
+                  device: torch.device | str = "cpu") -> TD3BC | None:
+    """TD3+BC on D (states normalised by D's statistics) for ``steps`` updates on ``device``; None when stopped.
 
     ``on_update(step, model)`` is called after every update (to measure a learning curve;
-    it must not draw from torch's random generator).
+    it must not draw from torch's random generator). D goes onto the device once and the
+    batches are drawn there.
     """
+    dev = resolve_device(device)
     set_seed(seed)
     norm = Normalizer.fit(d.obs)
-    model = TD3BC(d.obs.shape[1], d.actions.shape[1], teacher)
-    o, o2 = torch.from_numpy(norm(d.obs)), torch.from_numpy(norm(d.next_obs))
-    a = torch.as_tensor(d.actions, dtype=torch.float32)
-    r = torch.as_tensor(d.rewards, dtype=torch.float32)
-    done = torch.as_tensor(d.terminated, dtype=torch.float32)
-    gen = torch.Generator().manual_seed(seed)
+    model = TD3BC(d.obs.shape[1], d.actions.shape[1], teacher, dev)
+    o, o2 = tensor(norm(d.obs), dev), tensor(norm(d.next_obs), dev)
+    a, r, done = tensor(d.actions, dev), tensor(d.rewards, dev), tensor(d.terminated, dev)
+    gen = generator(dev, seed)
     for step in range(1, steps + 1):
         if should_stop is not None and should_stop():
             return None
-        i = torch.randint(len(o), (batch_size,), generator=gen)
+        i = torch.randint(len(o), (batch_size,), generator=gen, device=dev)
         model.update(o[i], a[i], r[i], o2[i], done[i])
         if progress is not None:
             progress(1)
@@ -92,6 +95,7 @@ class Teacher:
 
     def __init__(self, model: TD3BC, norm: Normalizer, info: dict[str, Any]):
         self.model, self.norm, self.info = model, norm, info
+        self.device = next(model.parameters()).device
 
     def act_normalised(self, obs_normalised: torch.Tensor) -> torch.Tensor:
         """μ_i(s) for states already normalised by D_i's statistics."""
@@ -99,13 +103,14 @@ class Teacher:
 
     def act_raw(self, obs: np.ndarray) -> np.ndarray:
         """μ_i(s) for raw observations (NumPy in, NumPy out)."""
-        return self.model.act(torch.from_numpy(self.norm(obs))).numpy()
+        return host(self.model.act(tensor(self.norm(obs), self.device)))
 
 
 def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: LearnConfig,
                   progress: Callable[[int], Any] | None = None, should_stop: Callable[[], bool] | None = None,
-                  on_update: Callable[[int, TD3BC], None] | None = None) -> Teacher | None:
-    """μ_task from ``<cache>/<key>.pt``, trained and written atomically when absent; None when stopped.
+                  on_update: Callable[[int, TD3BC], None] | None = None,
+                  device: torch.device | str = "cpu") -> Teacher | None:
+    """μ_task from ``<cache>/<key>.pt`` (onto ``device``), trained and written atomically when absent; None when stopped.
 
     What the teacher depends on is read from ``cfg``: its TD3+BC settings, ``teacher_steps``,
     ``batch_size`` and ``seed``, and ``eval_episodes``, ``max_episode_steps`` for its record.
@@ -123,13 +128,14 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: L
         try:
             ck = torch.load(path, map_location="cpu", weights_only=True)
             if ck.get("format") == FORMAT:
-                model = TD3BC(d.obs.shape[1], d.actions.shape[1], teacher)
+                model = TD3BC(d.obs.shape[1], d.actions.shape[1], teacher, resolve_device(device))
                 model.load_state_dict(ck["weights"])
                 return Teacher(model, norm, json.loads(ck["info"]))
         except Exception as exc:  # a damaged cache file is retrained, not trusted
             log.warning("%s: unreadable teacher cache file (%s); training it again", path, exc)
     start = time.time()
-    model = train_teacher(d, teacher, steps, batch_size, teacher_seed(seed, task.index), progress, should_stop, on_update)
+    model = train_teacher(d, teacher, steps, batch_size, teacher_seed(seed, task.index), progress, should_stop, on_update,
+                          device)
     if model is None:
         return None
     seconds = time.time() - start
@@ -139,7 +145,8 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: L
               "returns": returns, "return": float(np.mean(returns)), "data_hash": digest}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
-    torch.save({"format": FORMAT, "weights": model.state_dict(), "info": json.dumps(t.info)}, tmp)
+    weights = {k: v.cpu() for k, v in model.state_dict().items()}  # loads onto any device
+    torch.save({"format": FORMAT, "weights": weights, "info": json.dumps(t.info)}, tmp)
     os.replace(tmp, path)
     log.info("teacher %s: %d updates in %.0f s, own-task return %.1f", task.name, steps, seconds, t.info["return"])
     return t

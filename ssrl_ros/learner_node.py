@@ -25,7 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ssrl_core.config import LearnConfig, default_run_dir
+from ssrl_core.config import DEVICE_CHOICES, LearnConfig, default_run_dir
 from ssrl_core.continual import ContinualLearner
 
 from ssrl_ros.qos import LATCHED, SENSOR
@@ -40,6 +40,7 @@ PARAMETERS = {
     "lambda_r": (-1.0, "weight of the replay term of Eq. 13 (negative: the scale's default)"),
     "run_dir": ("", "where checkpoints and results go (default runs/<family>-<quality>-<method>-<scale>-seed<seed>, as ssrl learn)"),
     "autostart": (True, "start training at once; otherwise wait for ~/start"),
+    "device": ("auto", f"where to compute: {DEVICE_CHOICES}"),
     "recordings": ("", "comma-separated recorder_node files to learn from instead of bags (built with ssrl dataset into "
                        "<run_dir>/datasets/; a finished run continues with the new tasks they add)"),
 }
@@ -69,7 +70,7 @@ class LearnerNode(Node):
             p["bags"] = str(self._dataset(recordings, Path(run_dir)))
         self._stop = threading.Event()
         self.learner = ContinualLearner(p["bags"], run_dir, cfg, on_event=self._on_event, should_stop=self._stop.is_set,
-                                        progress=False)
+                                        progress=False, device=str(p["device"]))
         self.run_dir = Path(run_dir)
         self.state = {"task": -1, "phase": 0, "event": "idle"}
         self.result: dict[str, Any] | None = None
@@ -89,18 +90,20 @@ class LearnerNode(Node):
         """The dataset folder of ``recordings`` (built once, then reused): ``<run_dir>/datasets/<content hash>``."""
         import hashlib
 
-        from ssrl_core.dataset import build_dataset
+        from ssrl_core.dataset import build_dataset, file_sha256
 
-        h = hashlib.sha256()
         for path in recordings:
             if not Path(path).is_file():
                 raise ValueError(f"{path}: no such recording")
-            h.update(hashlib.sha256(Path(path).read_bytes()).digest())
+        digests = [file_sha256(path) for path in recordings]  # once each: the folder's name and the provenance
+        h = hashlib.sha256()
+        for d in digests:
+            h.update(bytes.fromhex(d))
         folder = run_dir / "datasets" / h.hexdigest()[:12]
         if (folder / "sequence.json").exists():
             self.get_logger().info(f"recordings already built into {folder}")
             return folder
-        report = build_dataset(recordings, folder)
+        report = build_dataset(recordings, folder, digests=digests)
         for name, t in report["tasks"].items():
             self.get_logger().info(f"dataset {folder}: {name} (recorded as {t['recorded_as']}): {t['transitions']} "
                                    f"transitions, {t['episodes']} episodes, mean return {t['return_mean']:.1f}")

@@ -36,7 +36,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.checkpoint import read_checkpoint
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tasks import TaskSequence
 from ssrl_ros.messages import counter_field, fields_from_msg, record_msg
@@ -65,7 +65,7 @@ class LoadedPolicy:
     @staticmethod
     def load(path: str) -> "LoadedPolicy":
         """Read and check a checkpoint; ValueError naming the problem."""
-        ck = load_checkpoint(path)
+        ck, digest = read_checkpoint(path)  # the digest is of the bytes loaded
         try:
             policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
             sequence = TaskSequence.from_dict(ck["sequence"])
@@ -73,9 +73,6 @@ class LoadedPolicy:
             raise ValueError(f"{path}: malformed checkpoint: {type(exc).__name__}: {exc}") from None
         if not policy.tasks:
             raise ValueError(f"{path} holds no policy head")
-        import hashlib
-
-        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
         return LoadedPolicy(str(path), policy, sequence, {t: policy.numpy_head(t) for t in policy.tasks}, digest)
 
 

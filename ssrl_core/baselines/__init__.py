@@ -18,14 +18,18 @@ SEQUENTIAL = {cls.name: cls for cls in (SSRL, ContinualMethod, EWC, PackNet, DGR
 """Methods that learn the tasks one after another (Multitask is the loop's joint mode)."""
 
 
-def make_method(cfg: Any, obs_dim: int, act_dim: int) -> ContinualMethod:
-    """The method object named by ``cfg.method``."""
+def make_method(cfg: Any, obs_dim: int, act_dim: int, device: Any = None) -> ContinualMethod:
+    """The method object named by ``cfg.method``, its models on ``device`` (default: the CPU)."""
     cls = SEQUENTIAL[cfg.method]
     if cls is CRIL:
-        return CRIL(cfg, obs_dim, act_dim)
-    if cls in (DGR, TDGR):
-        return cls(cfg, obs_dim)
-    return cls(cfg)
+        method = CRIL(cfg, obs_dim, act_dim)
+    elif cls in (DGR, TDGR):
+        method = cls(cfg, obs_dim)
+    else:
+        method = cls(cfg)
+    if device is not None:
+        method.device = device
+    return method
 
 
 __all__ = ["BaselineConfig", "ContinualMethod", "TaskContext", "SEQUENTIAL", "make_method"]

@@ -35,6 +35,8 @@ class TaskContext:
     distill: Callable[[int], None] | None = None
     """Phase 1 only: run more Eq. (13) updates against the teacher."""
     progress: Callable[[int], Any] | None = None
+    device: torch.device = torch.device("cpu")
+    """Where the learner computes (``obs`` and ``actions`` lie there; the generator draws there)."""
 
 
 class ContinualMethod:
@@ -44,8 +46,10 @@ class ContinualMethod:
     rehearsal = False
     """Whether Eq. (13)'s replay term over stored buffers B_j applies."""
 
-    def __init__(self, cfg: Any):
+    def __init__(self, cfg: Any, device: torch.device | None = None):
         self.cfg = cfg
+        self.device = device if device is not None else torch.device("cpu")
+        """Where the method's models and tensors live (the learner's device)."""
 
     def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
         """Before phase 1 of a task."""
@@ -78,4 +82,4 @@ class ContinualMethod:
 
 def sample(x: torch.Tensor, n: int, gen: torch.Generator) -> torch.Tensor:
     """``n`` rows of ``x`` drawn uniformly with replacement."""
-    return x[torch.randint(len(x), (n,), generator=gen)]
+    return x[torch.randint(len(x), (n,), generator=gen, device=x.device)]

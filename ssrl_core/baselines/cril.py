@@ -61,11 +61,12 @@ class CRIL(GenerativeReplay):
 
     def train_models(self, ctx: TaskContext) -> dict[str, float]:
         self.obs_dim, self.act_dim = ctx.obs.shape[1], ctx.actions.shape[1]
-        model = self.empty_generator()
+        model = self.empty_generator().to(self.device)  # initialised on the CPU, then moved
         lengths = [len(t) for t in ctx.trajectories]
-        starts = torch.as_tensor([sum(lengths[:k]) for k in range(len(lengths))])
-        ends = torch.cumsum(torch.as_tensor(lengths), 0) - 1
-        inside = torch.ones(len(ctx.obs), dtype=torch.bool)
+        dev = ctx.obs.device
+        starts = torch.as_tensor([sum(lengths[:k]) for k in range(len(lengths))], device=dev)
+        ends = torch.cumsum(torch.as_tensor(lengths, device=dev), 0) - 1
+        inside = torch.ones(len(ctx.obs), dtype=torch.bool, device=dev)
         inside[ends] = False  # the last state of a trajectory has no successor in ctx.obs
         idx = torch.nonzero(inside).squeeze(1)
         rows = torch.cat([ctx.obs[idx], ctx.actions[idx], ctx.obs[idx + 1]], -1)

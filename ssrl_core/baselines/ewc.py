@@ -54,4 +54,5 @@ class EWC(ContinualMethod):
         return {"fisher": self.fisher, "anchor": self.anchor}
 
     def load_state(self, state: dict[str, Any]) -> None:
-        self.fisher, self.anchor = dict(state["fisher"]), dict(state["anchor"])
+        self.fisher = {k: v.to(self.device) for k, v in state["fisher"].items()}
+        self.anchor = {k: v.to(self.device) for k, v in state["anchor"].items()}

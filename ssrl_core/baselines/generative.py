@@ -36,13 +36,13 @@ class StateVAE(nn.Module):
 
     @torch.no_grad()
     def sample(self, n: int, gen: torch.Generator) -> torch.Tensor:
-        return self.decoder(torch.randn(n, self.latent, generator=gen))
+        return self.decoder(torch.randn(n, self.latent, generator=gen, device=gen.device))
 
 
 def fit(model: nn.Module, data: torch.Tensor, updates: int, gen: torch.Generator, progress=None, lr: float = 1e-3) -> float:
     """Minimise ``model.loss`` on batches of ``data``; returns the last loss."""
     opt = torch.optim.Adam(model.parameters(), lr=lr)
-    loss = torch.zeros(())
+    loss = torch.zeros((), device=data.device)
     for _ in range(updates):
         loss = model.loss(sample(data, 256, gen))
         opt.zero_grad(set_to_none=True)
@@ -75,7 +75,7 @@ class GenerativeReplay(ContinualMethod):
         raise NotImplementedError
 
     def train_models(self, ctx: TaskContext) -> dict[str, float]:
-        model = self.make_generator(ctx)
+        model = self.make_generator(ctx).to(self.device)  # initialised on the CPU, then moved
         loss = fit(model, self.training_data(ctx), self.cfg.baselines.generator_updates, ctx.generator, ctx.progress)
         self.generators[ctx.task] = model
         return {"generator_loss": loss}
@@ -114,7 +114,7 @@ class GenerativeReplay(ContinualMethod):
         for k, sd in state["generators"].items():
             model = self.empty_generator()
             model.load_state_dict(sd)
-            self.generators[int(k)] = model
+            self.generators[int(k)] = model.to(self.device)
 
     def empty_generator(self) -> nn.Module:
         raise NotImplementedError

@@ -31,7 +31,7 @@ class Rehearsal(ContinualMethod):
         if not self.stitches:
             return {}
         m = self.cfg.mbts
-        self.models = train_mbts(ctx.trajectories, m, ctx.seed, ctx.progress)
+        self.models = train_mbts(ctx.trajectories, m, ctx.seed, ctx.progress, self.device)
         return dict(self.models.stats)
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
@@ -51,7 +51,7 @@ class Rehearsal(ContinualMethod):
         return {"mbts": self.models.state() if self.models is not None else None}
 
     def load_state(self, state: dict[str, Any]) -> None:
-        self.models = MBTSModels.from_state(state["mbts"], self.cfg.mbts) if state.get("mbts") else None
+        self.models = MBTSModels.from_state(state["mbts"], self.cfg.mbts, self.device) if state.get("mbts") else None
 
 
 class SSRL(Rehearsal):

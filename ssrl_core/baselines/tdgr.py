@@ -35,7 +35,7 @@ class SegmentDiffusion(nn.Module):
 
     def loss(self, batch: torch.Tensor) -> torch.Tensor:
         x0, t = batch[:, :-1], batch[:, -1]
-        k = torch.randint(self.steps, (len(x0),))
+        k = torch.randint(self.steps, (len(x0),), device=x0.device)
         noise = torch.randn_like(x0)
         ab = self.alpha_bar[k][:, None]
         return ((self._eps(ab.sqrt() * x0 + (1 - ab).sqrt() * noise, k, t) - noise) ** 2).mean()
@@ -43,14 +43,14 @@ class SegmentDiffusion(nn.Module):
     @torch.no_grad()
     def sample(self, t: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
         """Segments [n, horizon, obs_dim] for start times ``t`` (fractions of the horizon)."""
-        x = torch.randn(len(t), self.obs_dim * self.horizon, generator=gen)
+        x = torch.randn(len(t), self.obs_dim * self.horizon, generator=gen, device=gen.device)
         for k in reversed(range(self.steps)):
-            kk = torch.full((len(t),), k)
+            kk = torch.full((len(t),), k, device=x.device)
             beta, ab = self.betas[k], self.alpha_bar[k]
             eps = self._eps(x, kk, t)
             x = (x - beta / (1 - ab).sqrt() * eps) / (1 - beta).sqrt()
             if k > 0:
-                x = x + beta.sqrt() * torch.randn(x.shape, generator=gen)
+                x = x + beta.sqrt() * torch.randn(x.shape, generator=gen, device=gen.device)
         return x.reshape(len(t), self.horizon, self.obs_dim)
 
 
@@ -81,12 +81,12 @@ class TDGR(GenerativeReplay):
             states = ctx.obs[offset: offset + n]
             offset += n
             for s in range(0, n - h + 1, max(1, h // 2)):
-                rows.append(torch.cat([states[s: s + h].reshape(-1), torch.tensor([s / ctx.max_episode_steps])]))
+                rows.append(torch.cat([states[s: s + h].reshape(-1), torch.tensor([s / ctx.max_episode_steps], device=states.device)]))
         if not rows:
             raise ValueError(f"t-DGR needs trajectories of at least {h} steps")
         return torch.stack(rows)
 
     def generate(self, task: int, n: int, previous: MultiHeadPolicy, gen: torch.Generator) -> torch.Tensor:
         h = self.cfg.baselines.tdgr_horizon
-        segments = self.generators[task].sample(torch.rand(-(-n // h), generator=gen), gen)
+        segments = self.generators[task].sample(torch.rand(-(-n // h), generator=gen, device=gen.device), gen)
         return segments.reshape(-1, segments.shape[-1])[:n]

@@ -28,7 +28,7 @@ def test_actions_approach_data_where_q_is_flat():
         losses = agent.update(obs[i], act[i], one[i], obs[torch.randint(2000, (128,))], zero[i])
     after = float(((agent.act(obs) - act) ** 2).mean())
     assert after < 0.02 and after < before / 10, (before, after)
-    assert np.isfinite(losses.critic) and 0.0 < losses.q_mean < 1.0 / (1 - 0.99), "Q climbs towards r / (1 - γ)"
+    assert np.isfinite(float(losses.critic)) and 0.0 < float(losses.q_mean) < 1.0 / (1 - 0.99), "Q climbs towards r / (1 - γ)"
 
 
 def _roundtrip(module: torch.nn.Module) -> dict:
