@@ -34,3 +34,17 @@ def write_task_folder(folder: Path, n_tasks: int = 2, episodes: int = 8, length:
                 obs = nxt
         w.close()
     return folder
+
+
+def move_folder_once_read(monkeypatch) -> None:
+    """Make ``ssrl_core.bag.load_task_folder`` rename the folder it has just read: any later open of the path fails."""
+    import ssrl_core.bag as bag
+
+    real = bag.load_task_folder
+
+    def read_then_move(folder):
+        out = real(folder)
+        Path(folder).rename(Path(folder).with_name("moved"))
+        return out
+
+    monkeypatch.setattr(bag, "load_task_folder", read_then_move)

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from ssrl_core.tables import grid, run_grid
-from tests.learner.synthetic import write_task_folder
+from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -79,8 +79,6 @@ def _trial_workers() -> list[int]:
 def test_grid_on_two_nodes_with_a_killed_worker_and_no_shared_folder(tmp_path, monkeypatch):
     import ray
 
-    import ssrl_core.bag as bag
-
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
     trials = [t for t in grid("methods", str(bags), "smoke", [0], steps=300, eval_interval=300)
               if t.label in ("Finetune", "EWC", "SS-RL")]
@@ -103,14 +101,7 @@ def test_grid_on_two_nodes_with_a_killed_worker_and_no_shared_folder(tmp_path, m
         assert ray.cluster_resources()["CPU"] == 2
         ray.shutdown()  # run_grid connects by the address, as ssrl table --address does
 
-        real = bag.load_task_folder
-
-        def read_then_move(folder):
-            out = real(folder)
-            Path(folder).rename(Path(folder).with_name("moved"))  # any later open of the path fails
-            return out
-
-        monkeypatch.setattr(bag, "load_task_folder", read_then_move)
+        move_folder_once_read(monkeypatch)  # any later open of the path fails
 
         def kill_one_trial() -> None:
             while not stop_killer.is_set() and not killed:

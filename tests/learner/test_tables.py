@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
-from pathlib import Path
 
 import pytest
 
 from ssrl_core.tables import TABLES, floors, grid, resolved, run_grid, trial_summary, write_table
-from tests.learner.synthetic import write_task_folder
+from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 
 @pytest.mark.slow
@@ -72,7 +71,6 @@ def test_resolved_is_welch_t_of_the_difference():
 def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(tmp_path, monkeypatch):
     """The data folder disappears once the driver has read it: trials and teachers must not open it.
     One trial raises; the others finish and keep their result files."""
-    import ssrl_core.bag as bag
     from ssrl_core.tables import Trial, TrialsFailed
 
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
@@ -81,14 +79,7 @@ def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(
     broken = Trial("broken", trials[0].bags, {**trials[0].config, "lambda_r": -1.0})  # refused by validate()
     for t in trials + [broken]:
         assert t.key  # hashed while the folder is there
-    real = bag.load_task_folder
-
-    def read_then_move(folder):
-        out = real(folder)
-        Path(folder).rename(Path(folder).with_name("moved"))  # any later open of the path fails
-        return out
-
-    monkeypatch.setattr(bag, "load_task_folder", read_then_move)
+    move_folder_once_read(monkeypatch)  # any later open of the path fails
     with pytest.raises(TrialsFailed, match=r"1 of 3 trials failed .*broken \(seed 0\): ValueError: lambda_r must be >= 0"):
         run_grid(trials + [broken], str(tmp_path / "cache"), num_cpus=2, results_dir=tmp_path / "trials")
     assert not bags.exists()
