@@ -22,7 +22,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     families = changes.pop("family", "cheetah-vel").split(",")
     cfgs = [apply(CollectConfig.for_scale(args.scale, family), changes).validate() for family in families]
     only = tuple(int(x) for x in args.tasks.split(",")) if args.tasks else None
-    records = collect(cfgs, args.out, jobs=args.jobs, only=only)
+    records = collect(cfgs, args.out, jobs=args.jobs, only=only, checkpoint_every=args.checkpoint_every)
     print(json.dumps(records, indent=2))
     return 0
 
@@ -193,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--jobs", type=int, default=2, help="tasks collected in parallel, one process each (default: 2)")
     p.add_argument("--tasks", default="", help="comma-separated task indices (default: all)")
+    p.add_argument("--checkpoint-every", type=int, default=10,
+                   help="save each task's SAC run every N evaluations, into <out>/.resume/, and resume a saved run "
+                        "(0: never; default: 10)")
     add_config_args(p, CollectConfig)
     p.set_defaults(func=_cmd_collect)
     from ssrl_core.config import LearnConfig

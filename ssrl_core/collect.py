@@ -21,6 +21,10 @@ A run whose reference does not beat R_0 has no medium policy, and its task is re
 Every file records, for its task: the returns of uniform-random actions, zero actions,
 the reference, the threshold and the medium policy, the data's episode returns and
 the warm-up share (``ssrl inspect`` prints them).
+
+A run longer than one sitting finishes in parts: every ``checkpoint_every`` evaluations
+the SAC run is saved (:mod:`ssrl_core.collect_state`), and the next ``collect`` of the
+task resumes it.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import json
 import logging
 import multiprocessing as mp
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from ssrl_core.bag import BagWriter, is_complete, read_info
+from ssrl_core.collect_state import RunState, load_run, save_run, state_dir
 from ssrl_core.config import CollectConfig
 from ssrl_core.data import Transition
 from ssrl_core.envs import TaskEnv
@@ -151,8 +157,12 @@ def _write(path: Path, meta: dict[str, str], steps: list[Transition], dt: float,
     return writer.n_transitions
 
 
-def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out: str | Path) -> dict[str, Any]:
-    """Collect M-R and M of one task; returns the collection record (also in both files)."""
+def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out: str | Path,
+                 checkpoint_every: int = 0) -> dict[str, Any]:
+    """Collect M-R and M of one task; returns the collection record (also in both files).
+
+    With ``checkpoint_every`` > 0 the SAC run is saved every that many evaluations, and a
+    saved run of the same settings is resumed instead of starting over."""
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
     from sbx import SAC
     from stable_baselines3.common.callbacks import BaseCallback
@@ -169,6 +179,15 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
     evals: list[tuple[int, float]] = []
     snapshots: dict[int, Any] = {}
+    folder = state_dir(out, cfg.family, task.index)
+    settings = {"collector": dataclasses.asdict(cfg), "task": task.to_dict()}
+    saved = load_run(folder, settings) if checkpoint_every > 0 else None
+    done_before, wall_before, resumed_at = 0, 0.0, []
+    if saved is not None:
+        run, model_file, buffer_file = saved
+        evals, snapshots, env.steps, env.episode = list(run.evals), dict(run.snapshots), run.steps, run.episode
+        done_before, wall_before, resumed_at = run.num_timesteps, run.wall_s, run.resumed_at + [run.num_timesteps]
+        log.info("%s: resuming the saved SAC run at step %d of %d (%s)", task.name, done_before, cfg.sac_steps, folder)
 
     class _Evaluate(BaseCallback):
         def _on_step(self) -> bool:
@@ -178,16 +197,23 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
                 ret = float(np.mean(_rollout(eval_env, lambda o: policy.predict(o, deterministic=True)[0],
                                              cfg.eval_episodes, seed + 20_000)))
                 evals.append((n, ret))
-                snapshots[n] = policy.actor_state  # immutable pytree: a reference is a snapshot
-                rate = n / (time.time() - start)
+                snapshots[n] = policy.actor_state.params  # immutable pytree: a reference is a snapshot
+                rate = (n - done_before) / (time.time() - start)
                 log.info("%s: %d/%d SAC steps, %.0f steps/s, eval %.1f (best %.1f), %.1f min left", task.name, n,
                          cfg.sac_steps, rate, ret, max(r for _, r in evals), (cfg.sac_steps - n) / rate / 60)
+                if checkpoint_every > 0 and len(evals) % checkpoint_every == 0 and n < cfg.sac_steps:
+                    save_run(folder, self.model, RunState(settings, n, evals, snapshots, env.steps, env.episode,
+                                                          wall_before + time.time() - start, resumed_at))
             return True
 
-    model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps, verbose=0)
+    if saved is None:
+        model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps, verbose=0)
+    else:
+        model = SAC.load(model_file, env=env)
+        model.load_replay_buffer(buffer_file)
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder left in the temp directory
-    model.learn(total_timesteps=cfg.sac_steps, callback=_Evaluate())
-    sac_wall = time.time() - start
+    model.learn(total_timesteps=cfg.sac_steps - done_before, callback=_Evaluate(), reset_num_timesteps=saved is None)
+    sac_wall = wall_before + time.time() - start
     zero_return = float(np.mean(zero_returns))
     base = max(random_return, zero_return) if cfg.medium_base == "floor" else random_return
     try:
@@ -196,7 +222,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
         raise ValueError(f"{task.name}: {exc}") from None
     mr_steps = env.steps[: sl.mr_end]
 
-    model.policy.actor_state = snapshots[sl.medium_step]
+    model.policy.actor_state = model.policy.actor_state.replace(params=snapshots[sl.medium_step])
     m_env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
     obs, _ = m_env.reset(seed=seed + 30_000)
     for _ in range(cfg.m_transitions):
@@ -208,7 +234,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
         "task": task.name, "random_return": random_return, "zero_return": zero_return, "medium_base": base,
         "reference_return": sl.reference, "medium_threshold": sl.threshold, "medium_step": sl.medium_step,
         "medium_policy_return": sl.medium_return, "evaluations": evals, "sac_steps": cfg.sac_steps,
-        "sac_wall_s": round(sac_wall, 1), "warmup_share_mr": cfg.learning_starts / len(mr_steps),
+        "sac_wall_s": round(sac_wall, 1), "resumed_at": resumed_at, "warmup_share_mr": cfg.learning_starts / len(mr_steps),
         "mr_transitions": len(mr_steps), "m_transitions": len(m_env.steps),
         "mr_episodes": episode_stats(mr_steps), "m_episodes": episode_stats(m_env.steps),
     }
@@ -223,7 +249,9 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     paths = {q: bag_path(out, cfg.family, q, task.index) for q in QUALITIES}
     _write(paths["mr"], {**meta, "quality": "mr"}, mr_steps, eval_env.dt, cfg.float32)
     _write(paths["m"], {**meta, "quality": "m"}, m_env.steps, eval_env.dt, cfg.float32)
-    record["wall_s"] = round(time.time() - start, 1)
+    if folder.exists():
+        shutil.rmtree(folder)  # the task is done; its saved run is not needed any more
+    record["wall_s"] = round(wall_before + time.time() - start, 1)
     log.info("collected %s in %.0f s: reference %.1f, threshold %.1f reached at step %d, M-R %d transitions "
              "(best episode %s), M policy %.1f", task.name, record["wall_s"], sl.reference, sl.threshold,
              sl.medium_step, len(mr_steps), record["mr_episodes"]["max"], sl.medium_return)
@@ -243,14 +271,17 @@ def _done(cfg: CollectConfig, out: str | Path, task: TaskSpec) -> bool:
     return True
 
 
-def _worker(args: tuple[CollectConfig, TaskSequence, TaskSpec, str]) -> dict[str, Any]:
+def _worker(args: tuple[CollectConfig, TaskSequence, TaskSpec, str, int]) -> dict[str, Any]:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     return collect_task(*args)
 
 
 def collect(cfgs: CollectConfig | list[CollectConfig], out: str | Path, jobs: int = 2,
-            only: tuple[int, ...] | None = None) -> list[dict[str, Any]]:
+            only: tuple[int, ...] | None = None, checkpoint_every: int = 0) -> list[dict[str, Any]]:
     """Collect every task of each config's seeded sequence, ``jobs`` tasks at a time; resumes per task.
+
+    With ``checkpoint_every`` > 0 each task's SAC run is saved every that many evaluations
+    and resumed from there by the next call (:mod:`ssrl_core.collect_state`).
 
     Writes ``<out>/<family>/sequence.json`` and the M-R/M files of each task; a task
     whose two files are already complete (with the same settings) is skipped. Tasks of
@@ -266,7 +297,7 @@ def collect(cfgs: CollectConfig | list[CollectConfig], out: str | Path, jobs: in
         if seq_file.exists() and TaskSequence.load(seq_file) != sequence:
             raise ValueError(f"{seq_file} holds another task sequence; choose another output folder")
         sequence.save(seq_file)
-        todo += [(cfg, sequence, t, str(out)) for t in sequence.tasks
+        todo += [(cfg, sequence, t, str(out), checkpoint_every) for t in sequence.tasks
                  if (only is None or t.index in only) and not _done(cfg, out, t)]
     log.info("collecting %d task(s) with %d job(s)", len(todo), jobs)
     if jobs <= 1 or len(todo) <= 1:

@@ -103,3 +103,51 @@ def test_config_validation():
     assert CollectConfig.for_scale("bench", "ant-dir").sac_steps > CollectConfig.for_scale("bench", "cheetah-vel").sac_steps
     bench = CollectConfig.for_scale("bench").validate()
     assert bench.mr_floor >= 30_000 and bench.m_transitions >= 10_000 and bench.learning_starts <= 0.1 * bench.mr_floor
+
+
+@pytest.mark.slow
+def test_a_killed_sac_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp_path):
+    """``ssrl collect`` is killed (SIGKILL) right after its first saved SAC run; the same command finishes it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from ssrl_core.collect_state import load_run, state_dir
+
+    cmd = [str(Path(sys.executable).with_name("ssrl")), "collect", "--scale", "smoke", "--n-tasks", "2", "--tasks", "1",
+           "--jobs", "1", "--checkpoint-every", "1", "--out", str(tmp_path)]
+    folder = state_dir(tmp_path, "cheetah-vel", 1)
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (folder / "state.pkl").exists():
+        assert first.poll() is None, f"the collector ended before its first checkpoint: {first.stderr.read()[-2000:]}"
+        assert time.monotonic() < deadline, "no checkpoint within 300 s"
+        time.sleep(0.02)
+    os.kill(first.pid, signal.SIGKILL)
+    first.wait(30)
+    cfg = CollectConfig.for_scale("smoke", n_tasks=2)
+    mr = bag_path(tmp_path, "cheetah-vel", "mr", 1)
+    assert not mr.exists(), "the killed run wrote no dataset"
+    from dataclasses import asdict
+    seq = TaskSequence.load(tmp_path / "cheetah-vel" / "sequence.json")
+    saved, _, _ = load_run(folder, {"collector": asdict(cfg), "task": seq.tasks[1].to_dict()})
+    assert saved.num_timesteps in (200, 400) and len(saved.steps) == saved.num_timesteps
+
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "resuming the saved SAC run at step" in out.stderr
+    assert not folder.exists(), "the saved run is removed once the task's files are written"
+    arrays, info = read_transitions(mr)
+    stored = json.loads(info.dataset["collection"])
+    assert stored["resumed_at"] == [saved.num_timesteps]
+    assert [s for s, _ in stored["evaluations"]] == [200, 400, 600], "the resumed run kept counting SAC steps"
+    k = min(saved.num_timesteps, len(arrays))
+    assert np.allclose(arrays.obs[:k], np.stack([t.obs for t in saved.steps[:k]]), atol=1e-6), "no step before the kill lost"
+    cut = saved.num_timesteps - 1
+    if cut < len(arrays):
+        assert arrays.truncated[cut] or arrays.terminated[cut], "the episode the kill cut ends there"
+        if cut + 1 < len(arrays):
+            assert arrays.episode[cut + 1] != arrays.episode[cut] and arrays.step[cut + 1] == 0
