@@ -28,10 +28,11 @@ BENCH_TEACHER_STEPS = 30_000
 """Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
 BENCH_STEPS = 10_000
 """π updates per task at bench scale."""
-BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 300_000}
+BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 1_000_000}
 """SAC budget per task at bench scale (40k steps left cheetah-vel's fast targets near standing
-still; 120k left ant-dir-0's best evaluation, 928, below standing still, 993; bags/README.md
-gives what each budget reached)."""
+still; 120k and 300k left ant-dir-0's best evaluation, 928 and 954, below standing still, 993;
+bags/README.md gives what each budget reached). 1M ant-dir steps take sessions: the run is
+saved and resumed (``--checkpoint-every``)."""
 BENCH_MEDIUM_BASE = {"cheetah-vel": "random", "walker-dir": "random", "ant-dir": "floor"}
 """Medium base per family at bench scale (ant-dir: standing still is the floor to beat)."""
 
