@@ -20,8 +20,8 @@ from typing import Any
 from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
-           "ss-rl-no-mbts")
-"""Learners of this loop: SS-RL, the baselines of the paper and the ablations (``ssrl_core.baselines``)."""
+           "ss-rl-no-mbts", "ss-rl-coverage")
+"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and one variant (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = 30_000
@@ -148,7 +148,8 @@ class LearnConfig:
     """Settings of one continual offline run (saved beside every checkpoint and result)."""
 
     method: str = "ss-rl"
-    """ss-rl, finetune, multitask (all tasks at once), ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts."""
+    """ss-rl, finetune, multitask (all tasks at once), ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts,
+    ss-rl-coverage (a variant, not the paper's: buffers by PCA k-means coverage)."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000

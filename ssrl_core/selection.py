@@ -8,6 +8,10 @@ different length are comparable; features are standardised, reduced by PCA
 (Eq. 9, scikit-learn) and compared by Euclidean distance (Eqs. 10-11). The buffer is
 built greedily from the top-2m candidates by return: start with the best one, then
 repeatedly add the candidate farthest (max-min distance) from those already chosen.
+
+:func:`coverage_select` is the rule of the separately named variant ``ss-rl-coverage``
+(not the paper's): the same PCA features, clustered by k-means into n clusters over the
+whole pool, and the highest-return trajectory of each cluster.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 
 from ssrl_core.data import TransitionArrays
@@ -70,12 +75,17 @@ def trajectory_features(trajs: list[Trajectory], steps: int) -> np.ndarray:
     return np.asarray(feats)
 
 
-def similarity_matrix(trajs: list[Trajectory], steps: int = 50, components: int = 16, seed: int = 0) -> np.ndarray:
-    """Eqs. (9)-(11): Euclidean distances between PCA projections (smaller = more similar)."""
+def pca_projection(trajs: list[Trajectory], steps: int = 50, components: int = 16, seed: int = 0) -> np.ndarray:
+    """Eq. (9): the standardised (s, a) features of each trajectory projected on the first k principal components."""
     feats = trajectory_features(trajs, steps)
     feats = (feats - feats.mean(0)) / np.maximum(feats.std(0), 1e-8)
     k = max(1, min(components, len(trajs) - 1, feats.shape[1]))
-    proj = PCA(n_components=k, random_state=seed).fit_transform(feats) if len(trajs) > 1 else feats[:, :1] * 0
+    return PCA(n_components=k, random_state=seed).fit_transform(feats) if len(trajs) > 1 else feats[:, :1] * 0
+
+
+def similarity_matrix(trajs: list[Trajectory], steps: int = 50, components: int = 16, seed: int = 0) -> np.ndarray:
+    """Eqs. (9)-(11): Euclidean distances between PCA projections (smaller = more similar)."""
+    proj = pca_projection(trajs, steps, components, seed)
     sq = (proj**2).sum(1)
     return np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2 * proj @ proj.T, 0.0))
 
@@ -102,6 +112,19 @@ def pca_select(trajs: list[Trajectory], n: int, candidates: int, steps: int = 50
         chosen.append(nxt)
         nearest = np.minimum(nearest, dist[nxt])
     return [pool[i] for i in chosen]
+
+
+def coverage_select(trajs: list[Trajectory], n: int, steps: int = 50, components: int = 16, seed: int = 0) -> list[int]:
+    """The ``ss-rl-coverage`` buffer: k-means (k = ``n``) of the PCA projections of every trajectory, then the
+    highest-return member of each cluster, so that B_i covers the task's data as a whole (best return first)."""
+    if n < 1:
+        raise ValueError(f"buffer size must be >= 1, got {n}")
+    if len(trajs) <= n:
+        return top_return(trajs, len(trajs))
+    proj = pca_projection(trajs, steps, components, seed)
+    labels = KMeans(n_clusters=n, n_init=4, random_state=seed).fit(proj).labels_
+    best = [max(np.flatnonzero(labels == c), key=lambda i: trajs[i].ret) for c in range(n)]
+    return [int(i) for i in sorted(best, key=lambda i: -trajs[i].ret)]
 
 
 def random_select(trajs: list[Trajectory], n: int, seed: int = 0) -> list[int]:

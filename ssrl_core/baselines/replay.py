@@ -4,7 +4,10 @@ All keep a buffer B_i of trajectories per task that Eq. (13) replays; they diffe
 how B_i is chosen (paper Sec. V-C): SS-RL stitches D_i into D̂_i and picks the most
 mutually dissimilar trajectories among the top-2m by return; ``ss-rl-no-pca`` picks
 the top-n by return of D_i ∪ D̂_i; ``ss-rl-no-mbts`` applies PCA selection to D_i;
-Vanilla ER draws trajectories of D_i uniformly.
+Vanilla ER draws trajectories of D_i uniformly. ``ss-rl-coverage`` is not the paper's:
+a separately named variant that stitches as SS-RL and keeps one trajectory per PCA k-means
+cluster of D_i ∪ D̂_i (the best by return), because SS-RL's buffers were measured to cover
+their task's data worse than random ones (README, *Replay diagnostics*).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from typing import Any
 
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.selection import Trajectory, pca_select, random_select, top_return
+from ssrl_core.selection import Trajectory, coverage_select, pca_select, random_select, top_return
 from ssrl_core.stitching import MBTSModels, stitch, train_mbts
 
 
@@ -63,6 +66,17 @@ class SSRL(Rehearsal):
     def choose(self, pool: list[Trajectory], ctx: TaskContext) -> list[int]:
         c = self.cfg
         return pca_select(pool, c.buffer_size, c.candidates, c.pca_steps, c.pca_components, ctx.seed)
+
+
+class SSRLCoverage(Rehearsal):
+    """Variant (not the paper's): stitched data, one best-return trajectory per PCA k-means cluster."""
+
+    name = "ss-rl-coverage"
+    stitches = True
+
+    def choose(self, pool: list[Trajectory], ctx: TaskContext) -> list[int]:
+        c = self.cfg
+        return coverage_select(pool, c.buffer_size, c.pca_steps, c.pca_components, ctx.seed)
 
 
 class SSRLNoPCA(Rehearsal):

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ssrl_core.data import TransitionArrays
-from ssrl_core.selection import Trajectory, pca_select, similarity_matrix, split_trajectories, top_return
+from ssrl_core.selection import (Trajectory, coverage_select, pca_select, similarity_matrix, split_trajectories,
+                                 top_return)
 
 
 def _clusters(rng, n_per=10, length=30):
@@ -28,6 +29,18 @@ def test_pca_buffer_covers_all_clusters():
     assert set(labels[chosen]) == {0, 1, 2, 3}
     assert chosen[0] == top_return(trajs, 1)[0], "the best trajectory comes first"
     assert set(labels[top_return(trajs, 4)]) == {0}
+
+
+def test_coverage_buffer_takes_the_best_trajectory_of_every_cluster():
+    """The ss-rl-coverage variant: one trajectory per k-means cluster, the best by return, best first."""
+    trajs, labels = _clusters(np.random.default_rng(1))
+    chosen = coverage_select(trajs, n=4, steps=10)
+    assert sorted(labels[chosen]) == [0, 1, 2, 3]
+    for c in chosen:
+        same = np.flatnonzero(labels == labels[c])
+        assert trajs[c].ret == max(trajs[i].ret for i in same), "the best of its cluster"
+    assert chosen[0] == top_return(trajs, 1)[0] and coverage_select(trajs, n=4, steps=10) == chosen
+    assert sorted(coverage_select(trajs[:3], n=4, steps=10)) == [0, 1, 2], "fewer trajectories than slots: all of them"
 
 
 def test_similarity_is_symmetric_and_small_within_clusters():
