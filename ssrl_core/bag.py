@@ -189,7 +189,7 @@ class BagWriter:
 
         Raises:
             ValueError: not even the closing records fit; the ``.part`` file is kept
-                for ``ssrl bag repair``.
+                for ``ssrl repair``.
         """
         from ssrl_core.repair import finish_in_place
 
@@ -204,7 +204,7 @@ class BagWriter:
             finish_in_place(self._tmp, dataset or {})
         except OSError as exc:
             raise ValueError(f"could not finish {self._tmp} ({exc.strerror or exc}); "
-                             f"run `ssrl bag repair {self._tmp}` once there is space") from None
+                             f"run `ssrl repair {self._tmp}` once there is space") from None
         return self._publish()
 
     def _publish(self) -> Path:

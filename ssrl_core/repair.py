@@ -6,7 +6,7 @@ rest is cut off, and the closing records are appended: the ``ssrl.dataset`` meta
 an ``ssrl.summary`` record with the transition count of what was kept (so the reader's
 completeness check holds), ``DataEnd`` and the ``Footer`` (no summary section; readers
 scan the file, as they do for any MCAP without one). Used by the recorder when a write
-fails (disk full) and by ``ssrl bag repair``.
+fails (disk full) and by ``ssrl repair``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mcap.data_stream import RecordBuilder
@@ -40,6 +40,8 @@ class Scan:
     """The file already ends with a valid footer and an ``ssrl.summary`` record."""
     problem: str
     """What stopped the scan ("" when the file is finished)."""
+    chunk_starts: list[tuple[int, int, int]] = field(default_factory=list)
+    """(offset, transitions, messages) where each whole chunk begins: the shorter valid prefixes."""
 
 
 def scan(path: str | Path) -> Scan:
@@ -47,6 +49,7 @@ def scan(path: str | Path) -> Scan:
     topics: dict[int, str] = {}
     dataset: dict[str, str] = {}
     good = n_trans = n_msgs = 0
+    starts: list[tuple[int, int, int]] = []
     summary_seen = footer_seen = data_ended = False
     problem = ""
     with open(path, "rb") as f:
@@ -63,6 +66,7 @@ def scan(path: str | Path) -> Scan:
                         dataset.update(record.metadata)
                     summary_seen = summary_seen or record.name == SUMMARY_METADATA
                 elif isinstance(record, Chunk):
+                    starts.append((good, n_trans, n_msgs))
                     inner = breakup_chunk(record, validate_crc=True)
                     for r in inner:
                         if isinstance(r, Channel):
@@ -81,31 +85,45 @@ def scan(path: str | Path) -> Scan:
     if good == 0:
         problem = problem or "no MCAP records"
     finished = footer_seen and summary_seen and not problem
-    return Scan(good, n_trans, n_msgs, dataset, finished, "" if finished else problem or "no footer")
+    return Scan(good, n_trans, n_msgs, dataset, finished, "" if finished else problem or "no footer", starts)
 
 
 def finish_in_place(path: str | Path, dataset: dict[str, str], note: str = "recording ended by a write error") -> Scan:
     """Cut ``path`` after its last complete chunk and append the closing records.
 
+    When the closing records do not fit (the disk is still full, or the file at its size
+    limit), the last whole chunk is given up to make room, and so on: the file keeps as
+    many complete chunks as leave room to finish it.
+
     Raises:
-        OSError: the closing records could not be written.
+        OSError: the closing records could not be written even after the first chunk.
         ValueError: the file holds no MCAP records at all.
     """
     found = scan(path)
     if found.good_bytes == 0:
         raise ValueError(f"{path}: {found.problem}; nothing to keep")
-    builder = RecordBuilder()
-    Metadata(name=DATASET_METADATA, metadata={"format_version": FORMAT_VERSION, **found.dataset, **dataset}).write(builder)
-    Metadata(name=SUMMARY_METADATA, metadata={"n_transitions": str(found.n_transitions), "n_messages": str(found.n_messages),
-                                              "repaired": note}).write(builder)
-    DataEnd(data_section_crc=0).write(builder)
-    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
-    with open(path, "r+b") as f:
-        f.truncate(found.good_bytes)
-        f.seek(found.good_bytes)
-        f.write(builder.end() + MCAP_MAGIC)
-        f.flush()
-    return found
+    prefixes = [(found.good_bytes, found.n_transitions, found.n_messages)] + [
+        s for s in reversed(found.chunk_starts) if 0 < s[0] < found.good_bytes]
+    for good, n_trans, n_msgs in prefixes:
+        builder = RecordBuilder()
+        Metadata(name=DATASET_METADATA, metadata={"format_version": FORMAT_VERSION, **found.dataset, **dataset}).write(builder)
+        Metadata(name=SUMMARY_METADATA, metadata={"n_transitions": str(n_trans), "n_messages": str(n_msgs),
+                                                  "repaired": note}).write(builder)
+        DataEnd(data_section_crc=0).write(builder)
+        Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+        try:
+            with open(path, "r+b") as f:
+                f.truncate(good)
+                f.seek(good)
+                f.write(builder.end() + MCAP_MAGIC)
+                f.flush()
+            return replace(found, good_bytes=good, n_transitions=n_trans, n_messages=n_msgs)
+        except OSError as exc:
+            failure = exc
+            if good == prefixes[-1][0]:
+                raise
+            continue
+    raise failure  # pragma: no cover - the loop returns or raises
 
 
 def repair(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan]:

@@ -232,6 +232,34 @@ def test_a_write_error_keeps_every_complete_chunk_readable(tmp_path):
     assert not list(tmp_path.glob("*.part")) and scan(path).finished
 
 
+def test_closing_records_that_do_not_fit_give_up_the_last_chunk_not_the_file(tmp_path):
+    """The disk is still full when the recording is finished: the last whole chunk makes room for the footer."""
+    import shutil
+    import subprocess
+    import sys
+
+    from ssrl_core.repair import scan
+
+    w = BagWriter(tmp_path / "rec.mcap", {"family": "cheetah-vel"}, chunk_size=1 << 20)
+    for i, t in enumerate(_transitions(5, 40)):
+        w.write_transition(t, i)
+        if i % 40 == 39:
+            w.flush()  # five whole chunks of 40 transitions
+    part = tmp_path / "cut.mcap.part"
+    shutil.copyfile(w._tmp, part)
+    w.abort()
+    size = part.stat().st_size
+    assert scan(part).good_bytes == size and len(scan(part).chunk_starts) == 5
+    script = (f"import resource, sys; sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})\n"
+              f"resource.setrlimit(resource.RLIMIT_FSIZE, ({size + 16}, {size + 16}))\n"
+              f"from ssrl_core.repair import finish_in_place\nfinish_in_place({str(part)!r}, {{'quality': 'mr'}})\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    kept = list(iter_transitions(part))
+    assert len(kept) == 160, "the last of five chunks went, the other four stay readable"
+    assert scan(part).finished and read_info(part).dataset["quality"] == "mr"
+
+
 def test_repair_turns_a_cut_or_unfinished_file_into_its_complete_chunks(tmp_path, capsys):
     from ssrl_core.cli import main
 
