@@ -43,6 +43,8 @@ def main() -> None:
     base = rows[0][1]
     text = [f"# Grid wall time against CPUs\n\nMachine: {platform.machine()}, {os.cpu_count()} cores; {len(trials)} trials "
             f"(Table III rows at smoke scale on {args.bags}, seeds {args.seeds}), shared teachers first, empty cache each time.\n\n",
+            "A timing, not a learning result: the trials' returns are not compared here, so the floor rows "
+            "(zero action, uniform random, data, teachers) of the learning tables do not apply.\n\n",
             "| CPUs of the Ray instance | wall time (s) | speed-up |\n|---:|---:|---:|\n"]
     text += [f"| {c} | {t:.1f} | {base / t:.2f}× |\n" for c, t in rows]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -28,7 +28,7 @@ import torch
 
 from ssrl_core.bag import load_task_folder
 from ssrl_core.baselines import TaskContext, make_method
-from ssrl_core.checkpoint import load_checkpoint, save_checkpoint
+from ssrl_core.checkpoint import load_checkpoint, on_host, save_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.data import TransitionArrays
 from ssrl_core.device import describe, generator, resolve_device, tensor
@@ -396,7 +396,7 @@ class ContinualLearner:
         method.end_phase1(policy, ctx)
         if joint:
             (self.run_dir / "teachers").mkdir(parents=True, exist_ok=True)
-            torch.save({k: v.cpu() for k, v in teacher.model.state_dict().items()}, self.run_dir / "teachers" / f"task{task}.pt")
+            torch.save(on_host(teacher.model.state_dict()), self.run_dir / "teachers" / f"task{task}.pt")
 
     def _curve_point(self, state: RunState, global_step: int, upto: int, start: MultiHeadPolicy | None = None) -> None:
         """Fig. 2's points (every learned head's return) and the forgetting diagnostics beside them.

@@ -20,21 +20,28 @@ import torch
 from ssrl_core.config import DEVICE_CHOICES
 
 
+def parse_device(spec: str | None) -> tuple[str, int]:
+    """(``auto``, ``cpu`` or ``cuda``, the GPU index) of a device name; ValueError for a name that is none of them."""
+    text = (spec or "auto").strip().lower()
+    if text in ("auto", "cpu"):
+        return text, 0
+    m = re.fullmatch(r"cuda(?::(\d+))?", text)
+    if m is None:
+        raise ValueError(f"unknown device {spec!r}; expected {DEVICE_CHOICES}")
+    return "cuda", int(m.group(1) or 0)
+
+
 def resolve_device(spec: str | torch.device | None = "auto") -> torch.device:
     """The torch device named by ``spec``; ValueError naming the problem for a device that is not there."""
     if isinstance(spec, torch.device):
         return spec
-    text = (spec or "auto").strip().lower()
-    if text == "auto":
+    kind, index = parse_device(spec)
+    if kind == "auto":
         return torch.device("cuda:0") if torch.cuda.is_available() else torch.device("cpu")
-    if text == "cpu":
+    if kind == "cpu":
         return torch.device("cpu")
-    m = re.fullmatch(r"cuda(?::(\d+))?", text)
-    if m is None:
-        raise ValueError(f"unknown device {spec!r}; expected {DEVICE_CHOICES}")
     if not torch.cuda.is_available():
         raise ValueError(f"device {spec!r} asked for, but torch sees no CUDA GPU on this machine (use auto or cpu)")
-    index = int(m.group(1) or 0)
     if index >= torch.cuda.device_count():
         raise ValueError(f"device {spec!r} asked for, but this machine has {torch.cuda.device_count()} CUDA GPU(s)")
     return torch.device(f"cuda:{index}")

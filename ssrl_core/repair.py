@@ -104,26 +104,29 @@ def finish_in_place(path: str | Path, dataset: dict[str, str], note: str = "reco
         raise ValueError(f"{path}: {found.problem}; nothing to keep")
     prefixes = [(found.good_bytes, found.n_transitions, found.n_messages)] + [
         s for s in reversed(found.chunk_starts) if 0 < s[0] < found.good_bytes]
-    for good, n_trans, n_msgs in prefixes:
-        builder = RecordBuilder()
-        Metadata(name=DATASET_METADATA, metadata={"format_version": FORMAT_VERSION, **found.dataset, **dataset}).write(builder)
-        Metadata(name=SUMMARY_METADATA, metadata={"n_transitions": str(n_trans), "n_messages": str(n_msgs),
-                                                  "repaired": note}).write(builder)
-        DataEnd(data_section_crc=0).write(builder)
-        Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    for good, n_trans, n_msgs in prefixes[:-1]:
         try:
-            with open(path, "r+b") as f:
-                f.truncate(good)
-                f.seek(good)
-                f.write(builder.end() + MCAP_MAGIC)
-                f.flush()
-            return replace(found, good_bytes=good, n_transitions=n_trans, n_messages=n_msgs)
-        except OSError as exc:
-            failure = exc
-            if good == prefixes[-1][0]:
-                raise
-            continue
-    raise failure  # pragma: no cover - the loop returns or raises
+            return _close_at(path, found, dataset, note, good, n_trans, n_msgs)
+        except OSError:
+            continue  # give this chunk up to make room
+    return _close_at(path, found, dataset, note, *prefixes[-1])
+
+
+def _close_at(path: str | Path, found: Scan, dataset: dict[str, str], note: str, good: int, n_trans: int,
+              n_msgs: int) -> Scan:
+    """Cut ``path`` at byte ``good`` and append the closing records of what is left."""
+    builder = RecordBuilder()
+    Metadata(name=DATASET_METADATA, metadata={"format_version": FORMAT_VERSION, **found.dataset, **dataset}).write(builder)
+    Metadata(name=SUMMARY_METADATA, metadata={"n_transitions": str(n_trans), "n_messages": str(n_msgs),
+                                              "repaired": note}).write(builder)
+    DataEnd(data_section_crc=0).write(builder)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    with open(path, "r+b") as f:
+        f.truncate(good)
+        f.seek(good)
+        f.write(builder.end() + MCAP_MAGIC)
+        f.flush()
+    return replace(found, good_bytes=good, n_transitions=n_trans, n_messages=n_msgs)
 
 
 def repair(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan]:

@@ -202,15 +202,15 @@ def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]
 
 def _ray_device(device: str, resources: dict[str, float]) -> tuple[int, str]:
     """(GPUs each Ray task asks for, the device it computes on) for ``device`` on a cluster with ``resources``."""
-    text = device.strip().lower()
+    from ssrl_core.device import parse_device
+
+    kind, _ = parse_device(device)  # Ray picks the GPU: an index names none of them
     has_gpu = resources.get("GPU", 0) >= 1
-    if text == "cpu" or (text == "auto" and not has_gpu):
+    if kind == "cpu" or (kind == "auto" and not has_gpu):
         return 0, "cpu"
-    if text == "auto" or text == "cuda" or text.startswith("cuda:"):
-        if not has_gpu:
-            raise ValueError(f"device {device!r} asked for, but the Ray cluster has no GPU (use auto or cpu)")
-        return 1, "cuda"  # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU
-    raise ValueError(f"unknown device {device!r}; expected auto, cpu, cuda or cuda:N")
+    if not has_gpu:
+        raise ValueError(f"device {device!r} asked for, but the Ray cluster has no GPU (use auto or cpu)")
+    return 1, "cuda"  # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU
 
 
 class TrialsFailed(ValueError):

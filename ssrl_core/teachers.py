@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from ssrl_core.checkpoint import on_host
 from ssrl_core.config import LearnConfig, TD3BCConfig
 from ssrl_core.data import TransitionArrays
 from ssrl_core.device import generator, host, resolve_device, tensor
@@ -145,8 +146,7 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: L
               "returns": returns, "return": float(np.mean(returns)), "data_hash": digest}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
-    weights = {k: v.cpu() for k, v in model.state_dict().items()}  # loads onto any device
-    torch.save({"format": FORMAT, "weights": weights, "info": json.dumps(t.info)}, tmp)
+    torch.save({"format": FORMAT, "weights": on_host(model.state_dict()), "info": json.dumps(t.info)}, tmp)  # any device
     os.replace(tmp, path)
     log.info("teacher %s: %d updates in %.0f s, own-task return %.1f", task.name, steps, seconds, t.info["return"])
     return t

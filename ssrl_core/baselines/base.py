@@ -46,10 +46,10 @@ class ContinualMethod:
     rehearsal = False
     """Whether Eq. (13)'s replay term over stored buffers B_j applies."""
 
-    def __init__(self, cfg: Any, device: torch.device | None = None):
+    def __init__(self, cfg: Any):
         self.cfg = cfg
-        self.device = device if device is not None else torch.device("cpu")
-        """Where the method's models and tensors live (the learner's device)."""
+        self.device = torch.device("cpu")
+        """Where the method's models and tensors live (:func:`~ssrl_core.baselines.make_method` sets the learner's)."""
 
     def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
         """Before phase 1 of a task."""
