@@ -1,7 +1,9 @@
 """Offline datasets M-R and M as slices of one online SAC run per task (SBX, JAX).
 
-For each task, SAC (``sbx-rl``) trains online for ``sac_steps`` environment steps; the
-first ``learning_starts`` steps are uniform random (the warm-up). Every
+For each task, SAC (``sbx-rl``; or CrossQ, SAC without target networks and with batch
+normalisation, with ``algorithm="crossq"``, which the bench scale uses for ant-dir) trains
+online for ``sac_steps`` environment steps; the first ``learning_starts`` steps are uniform
+random (the warm-up). Every
 ``eval_interval`` steps the deterministic policy is evaluated and its parameters kept.
 When the run is over (:func:`medium_slice`):
 
@@ -157,6 +159,35 @@ def _write(path: Path, meta: dict[str, str], steps: list[Transition], dt: float,
     return writer.n_transitions
 
 
+ONLINE_KWARGS: dict[str, dict[str, Any]] = {
+    "sac": {},
+    "crossq": {"policy_kwargs": {"net_arch": {"pi": [256, 256], "qf": [256, 256]}}},
+}
+"""Settings of each online learner beyond SBX's defaults. CrossQ's own 2048-wide critics ran
+10 env steps/s on one CPU thread against 75 with 256×256 (ant-dir, measured): the narrow critics."""
+
+
+def online_learner(algorithm: str) -> Any:
+    """The SBX class of ``algorithm`` (``sac`` or ``crossq``)."""
+    import sbx
+
+    return {"sac": sbx.SAC, "crossq": sbx.CrossQ}[algorithm]
+
+
+def actor_snapshot(actor_state: Any) -> Any:
+    """The actor's parameters, with CrossQ's batch-norm statistics when it has them (immutable pytrees: a
+    reference is a snapshot)."""
+    stats = getattr(actor_state, "batch_stats", None)
+    return actor_state.params if stats is None else {"params": actor_state.params, "batch_stats": stats}
+
+
+def restore_actor(actor_state: Any, snapshot: Any) -> Any:
+    """``actor_state`` with the parameters (and batch-norm statistics) of :func:`actor_snapshot`."""
+    if getattr(actor_state, "batch_stats", None) is None:
+        return actor_state.replace(params=snapshot)
+    return actor_state.replace(params=snapshot["params"], batch_stats=snapshot["batch_stats"])
+
+
 def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out: str | Path,
                  checkpoint_every: int = 0) -> dict[str, Any]:
     """Collect M-R and M of one task; returns the collection record (also in both files).
@@ -164,7 +195,6 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     With ``checkpoint_every`` > 0 the SAC run is saved every that many evaluations, and a
     saved run of the same settings is resumed instead of starting over."""
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
-    from sbx import SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
 
@@ -187,7 +217,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
         run, model_file, buffer_file = saved
         evals, snapshots, env.steps, env.episode = list(run.evals), dict(run.snapshots), run.steps, run.episode
         done_before, wall_before, resumed_at = run.num_timesteps, run.wall_s, run.resumed_at + [run.num_timesteps]
-        log.info("%s: resuming the saved SAC run at step %d of %d (%s)", task.name, done_before, cfg.sac_steps, folder)
+        log.info("%s: resuming the saved online run at step %d of %d (%s)", task.name, done_before, cfg.sac_steps, folder)
 
     class _Evaluate(BaseCallback):
         def _on_step(self) -> bool:
@@ -197,19 +227,21 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
                 ret = float(np.mean(_rollout(eval_env, lambda o: policy.predict(o, deterministic=True)[0],
                                              cfg.eval_episodes, seed + 20_000)))
                 evals.append((n, ret))
-                snapshots[n] = policy.actor_state.params  # immutable pytree: a reference is a snapshot
+                snapshots[n] = actor_snapshot(policy.actor_state)
                 rate = (n - done_before) / (time.time() - start)
-                log.info("%s: %d/%d SAC steps, %.0f steps/s, eval %.1f (best %.1f), %.1f min left", task.name, n,
+                log.info("%s: %d/%d online steps, %.0f steps/s, eval %.1f (best %.1f), %.1f min left", task.name, n,
                          cfg.sac_steps, rate, ret, max(r for _, r in evals), (cfg.sac_steps - n) / rate / 60)
                 if checkpoint_every > 0 and len(evals) % checkpoint_every == 0 and n < cfg.sac_steps:
                     save_run(folder, self.model, RunState(settings, n, evals, snapshots, env.steps, env.episode,
                                                           wall_before + time.time() - start, resumed_at))
             return True
 
+    algo = online_learner(cfg.algorithm)
     if saved is None:
-        model = SAC("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps, verbose=0)
+        model = algo("MlpPolicy", env, seed=seed, learning_starts=cfg.learning_starts, buffer_size=cfg.sac_steps,
+                     verbose=0, **ONLINE_KWARGS[cfg.algorithm])
     else:
-        model = SAC.load(model_file, env=env)
+        model = algo.load(model_file, env=env)
         model.load_replay_buffer(buffer_file)
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder left in the temp directory
     model.learn(total_timesteps=cfg.sac_steps - done_before, callback=_Evaluate(), reset_num_timesteps=saved is None)
@@ -222,7 +254,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
         raise ValueError(f"{task.name}: {exc}") from None
     mr_steps = env.steps[: sl.mr_end]
 
-    model.policy.actor_state = model.policy.actor_state.replace(params=snapshots[sl.medium_step])
+    model.policy.actor_state = restore_actor(model.policy.actor_state, snapshots[sl.medium_step])
     m_env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
     obs, _ = m_env.reset(seed=seed + 30_000)
     for _ in range(cfg.m_transitions):

@@ -28,11 +28,15 @@ BENCH_TEACHER_STEPS = 30_000
 """Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
 BENCH_STEPS = 10_000
 """π updates per task at bench scale."""
-BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 1_000_000}
-"""SAC budget per task at bench scale (40k steps left cheetah-vel's fast targets near standing
-still; 120k and 300k left ant-dir-0's best evaluation, 928 and 954, below standing still, 993;
-bags/README.md gives what each budget reached). 1M ant-dir steps take sessions: the run is
-saved and resumed (``--checkpoint-every``)."""
+BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 100_000}
+"""Online steps per task at bench scale (40k steps left cheetah-vel's fast targets near standing
+still; SAC's 120k and 300k left ant-dir-0's best evaluation, 928 and 954, below standing still, 993,
+where CrossQ passed it within 40k: ant-dir uses CrossQ, ``BENCH_ALGORITHM``; bags/README.md gives
+what each budget reached). A run longer than a sitting is saved and resumed (``--checkpoint-every``)."""
+ALGORITHMS = ("sac", "crossq")
+"""Online learners the collector can slice M-R and M from (:class:`CollectConfig`'s ``algorithm``)."""
+BENCH_ALGORITHM = {"cheetah-vel": "sac", "walker-dir": "sac", "ant-dir": "crossq"}
+"""Online learner per family at bench scale (ant-dir: SAC stood still for 300k steps; CrossQ walked; README, *Datasets*)."""
 BENCH_MEDIUM_BASE = {"cheetah-vel": "random", "walker-dir": "random", "ant-dir": "floor"}
 """Medium base per family at bench scale (ant-dir: standing still is the floor to beat)."""
 
@@ -267,8 +271,11 @@ class CollectConfig:
     """Seed of the task sequence, SAC and the environments."""
     n_tasks: int = 5
     """Length of the task sequence."""
+    algorithm: str = "sac"
+    """The online learner whose run the data are sliced from: ``sac`` (SBX SAC, 256×256) or ``crossq`` (SBX CrossQ,
+    SAC without target networks and with batch normalisation, 256×256 critics; README, *Datasets*: ant-dir)."""
     sac_steps: int = 40_000
-    """SAC environment steps per task; the reference is the best evaluation within them."""
+    """Environment steps of the online run per task (SAC or CrossQ); the reference is the best evaluation within them."""
     learning_starts: int = 1_000
     """Uniform-random warm-up steps before SAC learns (at most 10 % of ``mr_floor``)."""
     eval_interval: int = 5_000
@@ -295,7 +302,8 @@ class CollectConfig:
         presets = {
             "smoke": dict(sac_steps=600, learning_starts=40, eval_interval=200, eval_episodes=1, mr_floor=400,
                           m_transitions=200, max_episode_steps=100),
-            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)], medium_base=BENCH_MEDIUM_BASE[family]),
+            "bench": dict(sac_steps=BENCH_SAC_STEPS[check_family(family)], medium_base=BENCH_MEDIUM_BASE[family],
+                          algorithm=BENCH_ALGORITHM[family]),
             "paper": dict(sac_steps=1_000_000, learning_starts=10_000, eval_interval=10_000, mr_floor=200_000,
                           m_transitions=100_000),
         }
@@ -314,6 +322,8 @@ class CollectConfig:
             raise ValueError(f"mr_floor {self.mr_floor} exceeds the SAC budget sac_steps {self.sac_steps}")
         if self.learning_starts > 0.1 * self.mr_floor:
             raise ValueError(f"learning_starts {self.learning_starts} is more than 10 % of mr_floor {self.mr_floor}")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         if self.medium_base not in ("random", "floor"):
             raise ValueError(f"medium_base must be random or floor, got {self.medium_base!r}")
         if not 0.0 < self.medium_fraction <= 1.0:

@@ -89,6 +89,34 @@ def test_collect_smoke_slices_one_run_and_resumes(tmp_path, monkeypatch):
         collect(CollectConfig.for_scale("smoke", n_tasks=2, m_transitions=150), tmp_path, jobs=1, only=(1,))
 
 
+def test_crossq_snapshot_restores_the_actor_with_its_batch_norm_statistics():
+    """The medium policy of a CrossQ run is its actor's parameters *and* batch statistics at t_m."""
+    import jax
+    import sbx
+
+    from ssrl_core.collect import actor_snapshot, online_learner, restore_actor
+    from ssrl_core.envs import TaskEnv
+
+    assert online_learner("crossq") is sbx.CrossQ and online_learner("sac") is sbx.SAC
+    env = TaskEnv("ant-dir", max_episode_steps=40)
+    model = sbx.CrossQ("MlpPolicy", env, seed=3, learning_starts=20, verbose=0,
+                       policy_kwargs={"net_arch": {"pi": [32, 32], "qf": [32, 32]}})
+    model.learn(80)
+    obs = np.linspace(-0.5, 0.5, 27)
+    snap = jax.device_get(actor_snapshot(model.policy.actor_state))  # as a saved run holds it
+    before = model.predict(obs, deterministic=True)[0]
+    model.learn(80, reset_num_timesteps=False)
+    assert not np.allclose(model.predict(obs, deterministic=True)[0], before), "training moved the actor"
+    model.policy.actor_state = restore_actor(model.policy.actor_state, snap)
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], before)
+    stats = jax.tree_util.tree_leaves(snap["batch_stats"])
+    assert stats and not all(np.allclose(s, 0) for s in stats), "the batch statistics are part of the snapshot"
+    with pytest.raises(ValueError, match="algorithm must be one of sac, crossq"):
+        CollectConfig.for_scale("smoke", algorithm="td3").validate()
+    assert CollectConfig.for_scale("bench", "ant-dir").algorithm == "crossq"
+    assert CollectConfig.for_scale("bench", "cheetah-vel").algorithm == "sac"
+
+
 def test_config_validation():
     with pytest.raises(ValueError, match="unknown scale"):
         CollectConfig.for_scale("huge")
@@ -106,8 +134,9 @@ def test_config_validation():
 
 
 @pytest.mark.slow
-def test_a_killed_sac_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp_path):
-    """``ssrl collect`` is killed (SIGKILL) right after its first saved SAC run; the same command finishes it."""
+@pytest.mark.parametrize("algorithm", ["sac", "crossq"])
+def test_a_killed_online_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp_path, algorithm):
+    """``ssrl collect`` is killed (SIGKILL) right after its first saved online run; the same command finishes it."""
     import os
     import signal
     import subprocess
@@ -118,7 +147,7 @@ def test_a_killed_sac_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp
     from ssrl_core.collect_state import load_run, state_dir
 
     cmd = [str(Path(sys.executable).with_name("ssrl")), "collect", "--scale", "smoke", "--n-tasks", "2", "--tasks", "1",
-           "--jobs", "1", "--checkpoint-every", "1", "--out", str(tmp_path)]
+           "--jobs", "1", "--checkpoint-every", "1", "--algorithm", algorithm, "--out", str(tmp_path)]
     folder = state_dir(tmp_path, "cheetah-vel", 1)
     first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
@@ -128,7 +157,7 @@ def test_a_killed_sac_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp
         time.sleep(0.02)
     os.kill(first.pid, signal.SIGKILL)
     first.wait(30)
-    cfg = CollectConfig.for_scale("smoke", n_tasks=2)
+    cfg = CollectConfig.for_scale("smoke", n_tasks=2, algorithm=algorithm)
     mr = bag_path(tmp_path, "cheetah-vel", "mr", 1)
     assert not mr.exists(), "the killed run wrote no dataset"
     from dataclasses import asdict
@@ -138,10 +167,11 @@ def test_a_killed_sac_run_resumes_from_its_last_checkpoint_and_loses_no_step(tmp
 
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "resuming the saved SAC run at step" in out.stderr
+    assert "resuming the saved online run at step" in out.stderr
     assert not folder.exists(), "the saved run is removed once the task's files are written"
     arrays, info = read_transitions(mr)
     stored = json.loads(info.dataset["collection"])
+    assert json.loads(info.dataset["collector"])["algorithm"] == algorithm
     assert stored["resumed_at"] == [saved.num_timesteps]
     assert [s for s, _ in stored["evaluations"]] == [200, 400, 600], "the resumed run kept counting SAC steps"
     k = min(saved.num_timesteps, len(arrays))
