@@ -148,7 +148,9 @@ def test_switch_reload_and_bad_input_over_ros(colcon_install, ros_env, client, c
     tasks = [t.task for t in recorded]
     k = tasks.index(1)
     assert set(tasks[:k]) == {0} and set(tasks[k:]) == {1}, "one switch, between two steps"
-    assert recorded[k].step == 0 and recorded[k].episode == recorded[k - 1].episode + 1
+    # A new episode starts at the switch; when the switch lands just after an episode ended, the episode the
+    # simulator had begun takes no step and is replaced, so the id may move on by two.
+    assert recorded[k].step == 0 and recorded[k].episode in (recorded[k - 1].episode + 1, recorded[k - 1].episode + 2)
     with AnyReader([bag]) as reader:
         assert {c.topic for c in reader.connections} >= {"/transition", "/action", "/active_task", "/serving_checkpoint"}
         assert sum(1 for _ in reader.messages()) > len(recorded)
