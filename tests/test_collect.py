@@ -89,6 +89,7 @@ def test_collect_smoke_slices_one_run_and_resumes(tmp_path, monkeypatch):
         collect(CollectConfig.for_scale("smoke", n_tasks=2, m_transitions=150), tmp_path, jobs=1, only=(1,))
 
 
+@pytest.mark.slow
 def test_crossq_snapshot_restores_the_actor_with_its_batch_norm_statistics():
     """The medium policy of a CrossQ run is its actor's parameters *and* batch statistics at t_m."""
     import jax
