@@ -76,7 +76,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
                                                                   args.results, args.device)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
-    floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"])
+    floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
         suffix = f"-steps{args.steps}" if args.steps else ""

@@ -311,13 +311,32 @@ def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int
     return floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
 
 
-def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int) -> dict[str, list[float]]:
-    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode."""
+def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+           cache: str | Path | None = None) -> dict[str, list[float]]:
+    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode.
+
+    With ``cache``, each seed's per-task floors are kept in ``<cache>/floors/`` under the folder's
+    content hash and the evaluation settings, and read from there the next time (they take
+    minutes of rollouts and depend on nothing else)."""
     from ssrl_core.bag import load_task_folder
     from ssrl_core.evaluate import task_floors as floors_of
 
-    seq, data = load_task_folder(bags)  # read once for every seed
-    per_seed = [floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps) for seed in seeds]
+    loaded: list[Any] = []
+    per_seed = []
+    for seed in seeds:
+        path = None
+        if cache is not None:
+            path = Path(cache) / "floors" / f"{folder_hash(str(Path(bags).resolve()))[:16]}-seed{seed}-ep{eval_episodes}-h{max_episode_steps}.json"
+            if path.exists():
+                per_seed.append(json.loads(path.read_text()))
+                continue
+        if not loaded:
+            loaded.append(load_task_folder(bags))  # read once for every seed
+        seq, data = loaded[0]
+        tasks = floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
+        if path is not None:
+            _write_once(path, json.dumps(tasks).encode())
+        per_seed.append(tasks)
     rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in ("zero action", "uniform random")}
     rows["data, mean episode"] = [float(np.mean([t["data, mean episode"] for t in per_seed[0]]))]
     return rows

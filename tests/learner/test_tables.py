@@ -12,7 +12,7 @@ from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 
 @pytest.mark.slow
-def test_tiny_grid_on_local_ray(tmp_path):
+def test_tiny_grid_on_local_ray(tmp_path, monkeypatch):
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=3, length=30)
     trials = grid("ablations", str(bags), "smoke", [0, 1], steps=30, eval_interval=30)
     assert len(trials) == 2 * len(TABLES["ablations"]["rows"]) and len({t.key for t in trials}) == len(trials)
@@ -29,7 +29,18 @@ def test_tiny_grid_on_local_ray(tmp_path):
     summary = trial_summary(trials, results)
     assert [(s["label"], s["seed"]) for s in summary] == [(t.label, t.config["seed"]) for t in trials]
     assert all(s["seconds"] > 0 for s in summary)
-    floor_rows = floors(str(bags), [0, 1], 1, 30)
+    floor_rows = floors(str(bags), [0, 1], 1, 30, cache=tmp_path / "cache")
+    assert len(list((tmp_path / "cache" / "floors").glob("*.json"))) == 2, "one floors file per seed"
+    import ssrl_core.evaluate
+
+    def _no_rollouts(*_a, **_k):
+        raise AssertionError("cached floors are not rolled out again")
+
+    with monkeypatch.context() as m:
+        m.setattr(ssrl_core.evaluate, "task_floors", _no_rollouts)
+        assert floors(str(bags), [0, 1], 1, 30, cache=tmp_path / "cache") == floor_rows
+        with pytest.raises(AssertionError, match="not rolled out again"):
+            floors(str(bags), [0, 1, 2], 1, 30, cache=tmp_path / "cache")  # seed 2 is not cached
     assert set(floor_rows) == {"zero action", "uniform random", "data, mean episode"}
     assert len(floor_rows["zero action"]) == 2 and floor_rows["data, mean episode"] == [30.0]  # reward 1 per step
     md = write_table("ablations", trials, results, tmp_path / "tables", "t3", floor_rows)
