@@ -77,7 +77,8 @@ def main() -> None:
     if (out / f"{name}.json").exists():  # rows another run (other --tasks) added meanwhile are kept
         mine = {r["key"] for r in rows}
         earlier = {r["key"]: r for r in json.loads((out / f"{name}.json").read_text())["rows"]}
-        rows += [r for k, r in earlier.items() if k not in mine and k in keys]
+        names = {t.name for t in seq.tasks}  # a task this folder did not hold yet when the run began is kept too
+        rows += [r for k, r in earlier.items() if k not in mine and (k in keys or r["task"] not in names)]
         rows.sort(key=lambda r: int(r["task"].rsplit("-", 1)[1]))
     (out / f"{name}.json").write_text(json.dumps({"bags": args.bags, "seed": args.seed, "rows": rows}, indent=1) + "\n")
     head = " | ".join(f"teacher {p // 1000}k" for p in points)
