@@ -62,16 +62,12 @@ def main() -> None:
     parser.add_argument("--eval-interval", type=int, default=10_000)
     parser.add_argument("--algorithms", default="sac,crossq")
     args = parser.parse_args()
-    from ssrl_core.collect import _rollout
+    from ssrl_core.collect import floor_returns
     from ssrl_core.envs import TaskEnv
     from ssrl_core.tasks import sample_sequence
 
     task = sample_sequence(args.family, 0).tasks[args.task]
-    env = TaskEnv(args.family, task)
-    rng = np.random.default_rng(task.index)
-    shape = env.action_space.shape
-    zero = float(np.mean(_rollout(env, lambda _o: np.zeros(shape), 5, task.index + 10_000)))
-    rand = float(np.mean(_rollout(env, lambda _o: rng.uniform(-1, 1, shape), 5, task.index + 10_000)))
+    rand, zero = floor_returns(TaskEnv(args.family, task), 5, task.index)  # the collector's, for collector seed 0
     names = args.algorithms.split(",")
     results = {name: _curve(name, args.family, args.task, args.steps, args.eval_interval) for name in names}
     print(f"\n{task.name}: zero action {zero:.1f}, uniform random {rand:.1f}\n")

@@ -133,6 +133,15 @@ def _rollout(env: TaskEnv, act: Callable[[np.ndarray], np.ndarray], episodes: in
     return returns
 
 
+def floor_returns(env: TaskEnv, episodes: int, seed: int) -> tuple[float, float]:
+    """Mean returns of uniform-random and of zero actions on ``env``'s task (reset seeds ``seed + 10000 + k``)."""
+    rng = np.random.default_rng(seed)
+    shape = env.action_space.shape
+    random_return = float(np.mean(_rollout(env, lambda _o: rng.uniform(-1, 1, shape), episodes, seed + 10_000)))
+    zero_return = float(np.mean(_rollout(env, lambda _o: np.zeros(shape), episodes, seed + 10_000)))
+    return random_return, zero_return
+
+
 def episode_stats(steps: list[Transition]) -> dict[str, Any]:
     """Count, mean, max and min of the whole episodes' returns among ``steps``, with the partial last one dropped."""
     returns, ret = [], 0.0
@@ -202,10 +211,7 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     start = time.time()
     eval_env = TaskEnv(cfg.family, task, cfg.max_episode_steps)
     act_shape = eval_env.action_space.shape
-    rng = np.random.default_rng(seed)
-    random_returns = _rollout(eval_env, lambda _o: rng.uniform(-1, 1, act_shape), cfg.eval_episodes, seed + 10_000)
-    zero_returns = _rollout(eval_env, lambda _o: np.zeros(act_shape), cfg.eval_episodes, seed + 10_000)
-    random_return = float(np.mean(random_returns))
+    random_return, zero_return = floor_returns(eval_env, cfg.eval_episodes, seed)
     env = _Recorder(TaskEnv(cfg.family, task, cfg.max_episode_steps))
     evals: list[tuple[int, float]] = []
     snapshots: dict[int, Any] = {}
@@ -246,7 +252,6 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder left in the temp directory
     model.learn(total_timesteps=cfg.sac_steps - done_before, callback=_Evaluate(), reset_num_timesteps=saved is None)
     sac_wall = wall_before + time.time() - start
-    zero_return = float(np.mean(zero_returns))
     base = max(random_return, zero_return) if cfg.medium_base == "floor" else random_return
     try:
         sl = medium_slice(evals, base, cfg.medium_fraction, cfg.mr_floor)

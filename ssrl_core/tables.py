@@ -321,18 +321,16 @@ def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: i
     from ssrl_core.bag import load_task_folder
     from ssrl_core.evaluate import task_floors as floors_of
 
-    loaded: list[Any] = []
+    folder = None  # read once, for every seed that is not cached
+    stem = folder_hash(str(Path(bags).resolve()))[:16] if cache is not None else ""
     per_seed = []
     for seed in seeds:
-        path = None
-        if cache is not None:
-            path = Path(cache) / "floors" / f"{folder_hash(str(Path(bags).resolve()))[:16]}-seed{seed}-ep{eval_episodes}-h{max_episode_steps}.json"
-            if path.exists():
-                per_seed.append(json.loads(path.read_text()))
-                continue
-        if not loaded:
-            loaded.append(load_task_folder(bags))  # read once for every seed
-        seq, data = loaded[0]
+        path = None if cache is None else Path(cache) / "floors" / f"{stem}-seed{seed}-ep{eval_episodes}-h{max_episode_steps}.json"
+        if path is not None and path.exists():
+            per_seed.append(json.loads(path.read_text()))
+            continue
+        folder = folder or load_task_folder(bags)
+        seq, data = folder
         tasks = floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
         if path is not None:
             _write_once(path, json.dumps(tasks).encode())
