@@ -85,7 +85,8 @@ def main() -> None:
     md = [f"| {family} {quality.upper()} task | transitions | zero action | uniform random | data mean | data best | {head} | s |\n",
           "|---|---:|---:|---:|---:|---:|" + "---:|" * len(points) + "---:|\n"]
     for r in rows:
-        cells = " | ".join(f"{r['teacher'][str(p)]:.1f}" if str(p) in r["teacher"] else "(cached)" for p in points)
+        # "–": not evaluated there (a cached teacher, or a run with other points)
+        cells = " | ".join(f"{r['teacher'][str(p)]:.1f}" if str(p) in r["teacher"] else "–" for p in points)
         md.append(f"| {r['task']} | {r['transitions']} | {r['zero action']:.1f} | {r['uniform random']:.1f} | "
                   f"{r['data, mean episode']:.1f} | {r['data, best episode']:.1f} | {cells} | {r['seconds']:.0f} |\n")
     (out / f"{name}.md").write_text("".join(md))

@@ -442,6 +442,19 @@ def is_complete(path: str | Path) -> bool:
     return True
 
 
+def folder_family(folder: str | Path) -> str:
+    """The task family a data folder's ``task-0.mcap`` records (ValueError naming the file when it cannot say)."""
+    path = Path(folder) / "task-0.mcap"
+    if not Path(folder).is_dir():
+        raise ValueError(f"{folder}: no such data folder")
+    if not path.exists():
+        raise ValueError(f"{folder}: no task-0.mcap, so its task family is unknown")
+    family = read_info(path).dataset.get("family")
+    if family is None:
+        raise ValueError(f"{path} does not record its task family (metadata 'family')")
+    return family
+
+
 def load_task_folder(folder: str | Path) -> tuple[TaskSequence, list[TransitionArrays]]:
     """Read ``task-<i>.mcap`` of one family and quality (e.g. ``bags/cheetah-vel/mr``).
 

@@ -28,10 +28,11 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
+    from ssrl_core.bag import folder_family
     from ssrl_core.config import LearnConfig, default_run_dir
     from ssrl_core.continual import ContinualLearner
 
-    cfg = apply(LearnConfig.for_scale(args.scale), overrides(args, LearnConfig)).validate()
+    cfg = apply(LearnConfig.for_scale(args.scale, folder_family(args.bags)), overrides(args, LearnConfig)).validate()
     out = args.out or default_run_dir(args.bags, cfg.method, args.scale, cfg.seed)
     results = ContinualLearner(args.bags, out, cfg, device=args.device).run()
     if results.get("stopped"):

@@ -24,8 +24,10 @@ METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "
 """Learners of this loop: SS-RL, the baselines of the paper, the ablations and one variant (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
-BENCH_TEACHER_STEPS = 30_000
-"""Teacher updates per task at bench scale (README, *Bench protocol*: what the teachers reach)."""
+BENCH_TEACHER_STEPS = {"cheetah-vel": 30_000, "walker-dir": 30_000, "ant-dir": 60_000}
+"""Teacher updates per task at bench scale, per family (README, *Bench protocol*: what the teachers reach; on
+ant-dir no budget of 30k, 60k and 100k put every seed-0 teacher above standing still, and 60k had the most
+tasks above it, 4 of 5, and the highest mean)."""
 BENCH_STEPS = 10_000
 """π updates per task at bench scale."""
 BENCH_SAC_STEPS = {"cheetah-vel": 80_000, "walker-dir": 80_000, "ant-dir": 100_000}
@@ -235,8 +237,11 @@ class LearnConfig:
         return LearnConfig(**d)
 
     @staticmethod
-    def for_scale(scale: str, **overrides: Any) -> "LearnConfig":
-        """``smoke`` (seconds; tests), ``bench`` (one family within about an hour here), ``paper``."""
+    def for_scale(scale: str, family: str = "cheetah-vel", **overrides: Any) -> "LearnConfig":
+        """``smoke`` (seconds; tests), ``bench`` (one family within about an hour here), ``paper``.
+
+        ``family`` is that of the data (:func:`ssrl_core.bag.folder_family`): the bench teacher
+        budget is set per family (``BENCH_TEACHER_STEPS``)."""
         if scale == "smoke":
             base = LearnConfig(
                 steps=120, teacher_steps=120, batch_size=64, buffer_size=4, candidates=8, segment_length=25, pca_steps=10,
@@ -249,8 +254,8 @@ class LearnConfig:
                                          tdgr_horizon=8, diffusion_steps=10, cril_rollout=5))
         elif scale == "bench":
             base = LearnConfig(
-                steps=BENCH_STEPS, teacher_steps=BENCH_TEACHER_STEPS, buffer_size=20, candidates=80, segment_length=100,
-                pca_steps=50, eval_episodes=5, eval_interval=2000,
+                steps=BENCH_STEPS, teacher_steps=BENCH_TEACHER_STEPS[check_family(family)], buffer_size=20, candidates=80,
+                segment_length=100, pca_steps=50, eval_episodes=5, eval_interval=2000,
                 mbts=MBTSConfig(dynamics=DynamicsConfig(max_updates=2000), value_updates=2000, cvae_updates=2000,
                                 cvae_hidden=128, gan_updates=400, gan_hidden=128, iterations=2),
                 baselines=BaselineConfig(generator_updates=2000, generator_hidden=256, generated_pool=4096))

@@ -2,7 +2,7 @@
 
 One ``--flag`` per field, nested settings as dotted flags (``--teacher.alpha``,
 ``--mbts.dynamics.members``), each with its field docstring as help and its true
-default under every ``--scale`` (per family where a collection budget differs).
+default under every ``--scale`` (per family where a budget differs).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def scale_defaults(cls: type, path: tuple[str, ...]) -> str:
     """The true default of one (nested) field under each scale, e.g. ``bench 10000 (smoke 120, paper 150000)``."""
     from ssrl_core.tasks import FAMILIES
 
-    per_family = "family" in {f.name for f in dataclasses.fields(cls)} and path != ("family",)
+    per_family = "family" in inspect.signature(cls.for_scale).parameters and path != ("family",)
     shown = {}
     for scale in SCALES:
         if per_family:

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ssrl_core.bag import folder_family
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
 
@@ -114,10 +115,10 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
     """The trials of one table: every row × every seed."""
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; expected one of {', '.join(TABLES)}")
-    trials = []
+    trials, family = [], folder_family(bags)
     for label, method, extra in TABLES[table]["rows"]:
         for seed in seeds:
-            cfg = LearnConfig.for_scale(scale, **{**overrides, **extra, "method": method, "seed": seed}).validate()
+            cfg = LearnConfig.for_scale(scale, family, **{**overrides, **extra, "method": method, "seed": seed}).validate()
             trials.append(Trial(label, str(Path(bags).resolve()), cfg.to_dict()))
     return trials
 

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from ssrl_core.bag import folder_family
 from ssrl_core.config import DEVICE_CHOICES, LearnConfig, default_run_dir
 from ssrl_core.continual import ContinualLearner
 
@@ -47,14 +48,14 @@ PARAMETERS = {
 }
 
 
-def learn_config(p: dict[str, Any]) -> LearnConfig:
-    """Map the node's parameters to the learner's config (the one place that does)."""
+def learn_config(p: dict[str, Any], family: str) -> LearnConfig:
+    """Map the node's parameters and the data's task family to the learner's config (the one place that does)."""
     overrides: dict[str, Any] = {"method": p["method"], "seed": int(p["seed"])}
     if int(p["steps"]) > 0:
         overrides["steps"] = int(p["steps"])
     if float(p["lambda_r"]) >= 0:
         overrides["lambda_r"] = float(p["lambda_r"])
-    return LearnConfig.for_scale(p["scale"], **overrides).validate()
+    return LearnConfig.for_scale(p["scale"], family, **overrides).validate()
 
 
 class LearnerNode(Node):
@@ -63,12 +64,13 @@ class LearnerNode(Node):
     def __init__(self) -> None:
         super().__init__("learner_node")
         p = declare_parameters(self, PARAMETERS)
-        cfg = learn_config(p)
+        learn_config(p, "cheetah-vel")  # refuses a bad method or scale before a dataset is built
         recordings = [r.strip() for r in str(p["recordings"]).split(",") if r.strip()]
         source = "recordings/recorded" if recordings else p["bags"]  # names the default run directory
-        run_dir = p["run_dir"] or default_run_dir(source, cfg.method, p["scale"], cfg.seed)
+        run_dir = p["run_dir"] or default_run_dir(source, p["method"], p["scale"], int(p["seed"]))
         if recordings:
             p["bags"] = str(self._dataset(recordings, Path(run_dir)))
+        cfg = learn_config(p, folder_family(p["bags"]))
         self._stop = threading.Event()
         self.learner = ContinualLearner(p["bags"], run_dir, cfg, on_event=self._on_event, should_stop=self._stop.is_set,
                                         progress=False, device=str(p["device"]))

@@ -299,3 +299,13 @@ def test_a_recording_across_a_sim_restart_keeps_every_transition(tmp_path):
     resumed = run1 + [replace(t, step=t.step + 5) for t in _transitions(1, 5, seed=4)]
     with pytest.raises(BagError, match="episode 0 resumes at step 5"):
         list(iter_transitions(_write(tmp_path / "bad.mcap", resumed)))
+
+
+def test_folder_family_reads_task_0_and_names_the_folder_when_it_cannot(tmp_path):
+    from ssrl_core.bag import folder_family
+    from tests.learner.synthetic import write_task_folder
+
+    assert folder_family(write_task_folder(tmp_path / "ant", n_tasks=1, episodes=1, length=3, family="ant-dir")) == "ant-dir"
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="empty: no task-0.mcap"):
+        folder_family(tmp_path / "empty")

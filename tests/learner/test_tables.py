@@ -117,3 +117,14 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     assert "| low, data, mean episode |" in lines["high"], "three seeds each: resolved"
     assert lines["two seeds"].split(" | ")[4] == "", "a row of two seeds resolves nothing, however far apart"
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
+
+
+def test_the_grid_takes_its_teacher_budget_from_the_family_the_data_record(tmp_path):
+    from ssrl_core.config import BENCH_TEACHER_STEPS
+
+    for family in ("ant-dir", "walker-dir"):
+        bags = write_task_folder(tmp_path / family / "mr", n_tasks=1, episodes=1, length=5, family=family)
+        budgets = {t.config["teacher_steps"] for t in grid("methods", str(bags), "bench", [0])}
+        assert budgets == {BENCH_TEACHER_STEPS[family]}, family
+    with pytest.raises(ValueError, match="no such data folder"):
+        grid("methods", str(tmp_path / "absent"), "bench", [0])
