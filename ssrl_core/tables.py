@@ -20,6 +20,7 @@ import csv
 import hashlib
 import json
 import logging
+import math
 import os
 import platform
 import time
@@ -363,7 +364,9 @@ def resolved(a: list[float], b: list[float]) -> float | None:
     vb = np.var(b, ddof=1) / len(b) if len(b) > 1 else 0.0
     se = float(np.sqrt(va + vb))
     diff = float(np.mean(a) - np.mean(b))
-    return float("inf") * np.sign(diff) if se == 0 else diff / se
+    if se == 0:  # exact values on both sides: any difference is resolved, none is not (e.g. PackNet's BWT 0 against 0)
+        return math.copysign(math.inf, diff) if diff else 0.0
+    return diff / se
 
 
 def _mean_std(values: list[float | None]) -> str:

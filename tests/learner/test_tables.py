@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 
 import pytest
 
@@ -77,6 +78,10 @@ def test_resolved_is_welch_t_of_the_difference():
     assert resolved([1.0, 2.0, 3.0], [1.5, 2.5, 2.0]) < 2, "overlapping seeds do not resolve"
     assert resolved([5.0], [1.0, 2.0, 3.0]) == pytest.approx(3 / (1 / 3) ** 0.5), "a single value counts as exact"
     assert resolved([5.0], [1.0]) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert resolved([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == 0.0, "equal exact rows are not resolved (and warn nothing)"
+        assert resolved([1.0, 1.0, 1.0], [0.0, 0.0, 0.0]) == float("inf")
 
 
 def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(tmp_path, monkeypatch):
