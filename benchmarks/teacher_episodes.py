@@ -28,7 +28,7 @@ def main() -> None:
 
     from ssrl_core.bag import load_task_folder
     from ssrl_core.config import LearnConfig
-    from ssrl_core.envs import TaskEnv
+    from ssrl_core.evaluate import episode_records
     from ssrl_core.teachers import load_or_train
 
     torch.set_num_threads(1)
@@ -38,18 +38,11 @@ def main() -> None:
     task = seq.tasks[args.task]
     teacher = load_or_train(args.cache, data[args.task], task, cfg)
     assert teacher is not None
-    env = TaskEnv(task.family, task, cfg.max_episode_steps)
-    returns = []
     print(f"{task.name}, teacher of {cfg.teacher_steps} updates (seed {args.seed}); recorded return {teacher.info['return']:.1f}")
-    for k in range(args.episodes):
-        obs, _ = env.reset(seed=args.seed * 1000 + k)
-        total, steps, terminated, truncated = 0.0, 0, False, False
-        while not (terminated or truncated):
-            obs, reward, terminated, truncated, _ = env.step(teacher.act_raw(obs))
-            total, steps = total + float(reward), steps + 1
-        returns.append(total)
-        print(f"episode {k}: return {total:.1f}, {steps} steps{', fell' if terminated else ''}", flush=True)
-    env.close()
+    records = episode_records(teacher.act_raw, task, args.episodes, args.seed * 1000, cfg.max_episode_steps)
+    for k, (total, steps, fell) in enumerate(records):
+        print(f"episode {k}: return {total:.1f}, {steps} steps{', fell' if fell else ''}")
+    returns = [total for total, _, _ in records]
     print(f"mean {np.mean(returns):.1f} over {args.episodes} episodes")
 
 

@@ -10,24 +10,32 @@ from ssrl_core.envs import TaskEnv
 from ssrl_core.tasks import TaskSpec
 
 
-def episode_returns(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, episodes: int, seed: int,
-                    max_episode_steps: int = 1000) -> list[float]:
-    """Returns of ``episodes`` episodes; episode k resets with ``seed + k`` (as :class:`~ssrl_core.sim.Simulator`)."""
+def episode_records(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, episodes: int, seed: int,
+                    max_episode_steps: int = 1000) -> list[tuple[float, int, bool]]:
+    """(return, steps, fell) of ``episodes`` episodes; episode k resets with ``seed + k`` (as the Simulator).
+
+    ``fell``: the environment terminated the episode before its time limit."""
     env = TaskEnv(task.family, task, max_episode_steps)
     out = []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
-        total, done = 0.0, False
-        while not done:
+        total, steps, terminated, truncated = 0.0, 0, False, False
+        while not (terminated or truncated):
             action = act(obs)
             if not np.all(np.isfinite(action)):
                 raise ValueError(f"policy produced a non-finite action on {task.name}: {action}")
             obs, reward, terminated, truncated, _ = env.step(action)
             total += reward
-            done = terminated or truncated
-        out.append(total)
+            steps += 1
+        out.append((total, steps, bool(terminated)))
     env.close()
     return out
+
+
+def episode_returns(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, episodes: int, seed: int,
+                    max_episode_steps: int = 1000) -> list[float]:
+    """Returns of ``episodes`` episodes (:func:`episode_records`)."""
+    return [total for total, _, _ in episode_records(act, task, episodes, seed, max_episode_steps)]
 
 
 def returns_table(results: dict[str, dict]) -> str:
