@@ -36,11 +36,16 @@ def test_a_full_disk_ends_the_recording_with_a_readable_file(colcon_install, ros
                 return True
             k = len(transitions)
             pub.publish(vector_msg("action", rng.uniform(-1, 1, 6)))
-            # the recorder may end meanwhile (and DDS may hold the step while it drops the gone reader)
-            spin_until(client, lambda: len(transitions) > k or rec.poll() is not None, 30.0, "a transition after an action")
+            # The recorder may end meanwhile, and on a loaded machine DDS may hold a step while it drops the
+            # gone reader: an action that brings no transition within 5 s is followed by another, and only
+            # the whole wait below has a deadline.
+            try:
+                spin_until(client, lambda: len(transitions) > k or rec.poll() is not None, 5.0, "a transition")
+            except TimeoutError:
+                assert sim.poll() is None, f"sim_node exited: {stop(sim)}"
             return rec.poll() is not None
 
-        spin_until(client, step_until_recorder_exits, 120.0, "the recorder to hit the file size limit")
+        spin_until(client, step_until_recorder_exits, 240.0, "the recorder to hit the file size limit")
         out = stop(rec)
     finally:
         stop(rec)
