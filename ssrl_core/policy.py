@@ -27,7 +27,8 @@ class MultiHeadPolicy(nn.Module):
         self.heads = nn.ModuleDict()
         self.normalizers: dict[int, Normalizer] = {}
         self.trunk_owner: dict[str, torch.Tensor] = {}
-        """Optional task ownership of trunk weights (PackNet): head j uses only weights owned by tasks ≤ j."""
+        """Optional task ownership of trunk weights (PackNet): head j uses only weights owned by tasks ≤ j; the free
+        ones (owner -1, released for the task in training) only the newest head, which trains them."""
 
     @property
     def tasks(self) -> list[int]:
@@ -63,12 +64,13 @@ class MultiHeadPolicy(nn.Module):
         norm = self.normalizers[task]
         names = [f"{i}.weight" for i, m in enumerate(self.trunk) if isinstance(m, nn.Linear)]
         layers = [m for m in self.trunk if isinstance(m, nn.Linear)] + [self.head(task)]
+        newest = task == max(self.tasks)
         weights = []
         for k, m in enumerate(layers):
             w = m.weight.detach().clone()
             owner = self.trunk_owner.get(names[k]) if k < len(names) else None
             if owner is not None:
-                w[owner > task] = 0.0
+                w[(owner > task) | ((owner < 0) & (not newest))] = 0.0
             weights.append((w.cpu().numpy().T.copy(), m.bias.detach().cpu().numpy().copy()))
 
         def act(obs: np.ndarray) -> np.ndarray:

@@ -48,11 +48,25 @@ TABLES: dict[str, dict[str, Any]] = {
         ("SS-RL", "ss-rl", {}), ("SS-RL, data-action replay", "ss-rl", {"replay_target": "data"}),
         ("SS-RL+ (coverage; not the paper's)", "ss-rl-coverage", {})]},
     "buffer": {"title": "Buffer size (Table IV)", "rows": [
-        (f"SS-RL, buffer {n}", "ss-rl", {"buffer_size": n, "candidates": 4 * n}) for n in (50, 100, 150, 200, 300)]},
+        (f"SS-RL, buffer {n}", "ss-rl", {"buffer_paper": n}) for n in (50, 100, 150, 200, 300)]},
     "lambda": {"title": "Replay coefficient λ_r (Table V)", "rows": [
         (f"SS-RL, λ_r = {v}", "ss-rl", {"lambda_r": v}) for v in (0.3, 0.7, 1.0, 3.0, 5.0)]},
 }
-"""Row sets of the paper's tables: (label, method, config overrides)."""
+"""Row sets of the paper's tables: (label, method, config overrides; ``buffer_paper``: see :func:`buffer_overrides`)."""
+
+PAPER_BUFFER = 150
+"""The paper's buffer B_n of its main results (trajectories per task; Table IV's middle row)."""
+
+
+def buffer_overrides(paper_size: int, base: LearnConfig) -> dict[str, int]:
+    """Table IV's row of the paper's buffer ``paper_size`` at the scale of ``base``.
+
+    The paper varies B_n over 50-300 trajectories around its 150. A scale keeps the paper's ratios
+    to its own buffer (bench: 20 segments of 100 steps, so 50-300 become 7, 13, 20, 27, 40; paper: the
+    sizes themselves), and the PCA candidates (the top-2m trajectories by return) in proportion, so the
+    150 row is that scale's SS-RL row."""
+    size = max(1, round(base.buffer_size * paper_size / PAPER_BUFFER))
+    return {"buffer_size": size, "candidates": max(size, round(base.candidates * size / base.buffer_size))}
 
 PAPER: dict[tuple[str, str], dict[str, tuple[float | None, ...]]] = {
     ("methods", "mr"): {
@@ -118,6 +132,9 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
         raise ValueError(f"unknown table {table!r}; expected one of {', '.join(TABLES)}")
     trials, family = [], folder_family(bags)
     for label, method, extra in TABLES[table]["rows"]:
+        if "buffer_paper" in extra:
+            extra = {k: v for k, v in extra.items() if k != "buffer_paper"} | buffer_overrides(
+                extra["buffer_paper"], LearnConfig.for_scale(scale, family, **overrides))
         for seed in seeds:
             cfg = LearnConfig.for_scale(scale, family, **{**overrides, **extra, "method": method, "seed": seed}).validate()
             trials.append(Trial(label, str(Path(bags).resolve()), cfg.to_dict()))
@@ -376,6 +393,15 @@ def _mean_std(values: list[float | None]) -> str:
     return f"{np.mean(vals):.1f} ± {np.std(vals, ddof=1):.1f}" if len(vals) > 1 else f"{vals[0]:.1f}"
 
 
+def _buffers(trials: list[Trial]) -> str:
+    """The buffer of a table's trials: one size, or each row's (Table IV) in segments of ``segment_length`` steps."""
+    sizes = {t.label: t.config["buffer_size"] for t in trials}
+    if len(set(sizes.values())) == 1:
+        return str(next(iter(sizes.values())))
+    return ("per row (segments of " + str(trials[0].config["segment_length"]) + " steps): "
+            + ", ".join(f"{label}: {n}" for label, n in sizes.items()))
+
+
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
                 floor_rows: dict[str, list[float]] | None = None) -> Path:
     """Markdown and CSV (PER ↑, BWT ↓, mean ± std over seeds; floors; resolved orderings) and the curves PNG."""
@@ -400,7 +426,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     where = f"{Path(trials[0].bags).parent.name}/{Path(trials[0].bags).name}"
     md = [f"# {TABLES[table]['title']}: {family} {quality.upper()} ({where})\n\n",
           f"Teacher updates {c['teacher_steps']} ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
-          f"buffer {c['buffer_size']}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
+          f"buffer {_buffers(trials)}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
           f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test; only rows of at least "
           f"{MIN_SEEDS} seeds take part (the data's mean episode is a constant). Floors in italics.\n\n",
@@ -442,6 +468,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
+__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
            "train_teachers",
            "write_table", "trial_summary"]

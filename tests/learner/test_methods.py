@@ -12,6 +12,7 @@ from ssrl_core.baselines import SEQUENTIAL, make_method
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig, METHODS
 from ssrl_core.continual import ContinualLearner
+from ssrl_core.networks import Normalizer
 from ssrl_core.policy import MultiHeadPolicy
 from tests.learner.synthetic import write_task_folder
 
@@ -68,6 +69,34 @@ def test_packnet_freezes_task_weights_and_masks_later_ones(bags, tmp_path):
     x = np.random.default_rng(0).normal(size=(16, 17))
     np.testing.assert_array_equal(final.numpy_head(0)(x), after0.numpy_head(0)(x))
     assert not np.array_equal(final.numpy_head(1)(x), final.numpy_head(0)(x))
+
+
+def test_packnet_old_heads_ignore_the_weights_released_for_the_task_in_training():
+    """Head j < newest uses no free weight (owner -1), however large; the newest head, which trains them, does."""
+    torch.manual_seed(0)
+    policy = MultiHeadPolicy(5, 2, (8, 8))
+    for task in (0, 1):
+        policy.add_head(task, Normalizer(np.zeros(5, np.float32), np.ones(5, np.float32)))
+    owner = {n: torch.where(torch.rand_like(p) < 0.5, 0, -1).long() for n, p in policy.trunk.named_parameters()
+             if n.endswith("weight")}
+    policy.trunk_owner = owner
+    x = np.random.default_rng(1).normal(size=(16, 5))
+    old_head, new_head = policy.numpy_head(0)(x), policy.numpy_head(1)(x)
+    with torch.no_grad():
+        for n, p in policy.trunk.named_parameters():
+            if n in owner:
+                p[owner[n] == -1] *= 100.0
+    np.testing.assert_array_equal(policy.numpy_head(0)(x), old_head)
+    assert not np.allclose(policy.numpy_head(1)(x), new_head)
+
+
+def test_packnet_curve_of_an_old_head_is_flat_while_the_next_task_trains(bags, tmp_path):
+    """Head 0 is evaluated on the same episodes at every curve point, and while task 1 trains it uses only
+    task 0's frozen weights, so its return is the same at each of task 1's points."""
+    cfg = _cfg("packnet", steps=80, eval_interval=20)
+    results = ContinualLearner(bags, tmp_path / "run", cfg, progress=False).run()
+    head0 = [ret for step, ret in results["curves"][next(iter(results["curves"]))] if step > cfg.steps]
+    assert len(head0) >= 3 and len(set(head0)) == 1, head0
 
 
 def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):

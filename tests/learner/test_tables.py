@@ -133,3 +133,17 @@ def test_the_grid_takes_its_teacher_budget_from_the_family_the_data_record(tmp_p
         assert budgets == {BENCH_TEACHER_STEPS[family]}, family
     with pytest.raises(ValueError, match="no such data folder"):
         grid("methods", str(tmp_path / "absent"), "bench", [0])
+
+
+def test_buffer_table_keeps_the_papers_ratios_at_each_scale(tmp_path):
+    """Table IV's rows: the paper's sizes at paper scale, scaled by the bench buffer (20 of the paper's 150) at
+    bench, candidates in proportion; the 150 row is the scale's own SS-RL trial (one key, one result file)."""
+    bags = str(write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=3, length=30))
+    sizes = {sc: {t.label: (t.config["buffer_size"], t.config["candidates"]) for t in grid("buffer", bags, sc, [0])}
+             for sc in ("paper", "bench")}
+    assert sizes["paper"] == {f"SS-RL, buffer {n}": (n, 4 * n) for n in (50, 100, 150, 200, 300)}
+    assert sizes["bench"] == {"SS-RL, buffer 50": (7, 28), "SS-RL, buffer 100": (13, 52), "SS-RL, buffer 150": (20, 80),
+                              "SS-RL, buffer 200": (27, 108), "SS-RL, buffer 300": (40, 160)}
+    for sc in ("paper", "bench"):
+        main = {t.label: t.key for t in grid("methods", bags, sc, [0])}["SS-RL"]
+        assert {t.label: t.key for t in grid("buffer", bags, sc, [0])}["SS-RL, buffer 150"] == main
