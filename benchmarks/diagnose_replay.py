@@ -47,6 +47,7 @@ def main() -> None:
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go")
+    ap.add_argument("--name", default="", help="file name stem (default: replay-diagnostics-<family>-<quality>)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = [r.strip() for r in args.rows.split("|")]
@@ -88,7 +89,7 @@ def main() -> None:
                         "buffer_states": len(buf_obs)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    name = f"replay-diagnostics-{args.bags.replace('/', '-')}"
+    name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
     md = ["| row | seed | old task | final return | *zero action* | *uniform random* | MSE on B_j | MSE on D_j | "
           "D_j → B_j distance | buffer states |\n", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
