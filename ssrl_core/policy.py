@@ -16,6 +16,9 @@ from torch import nn
 
 from ssrl_core.networks import Normalizer, mlp
 
+FREE = -1
+"""Owner of a trunk weight that no task keeps yet (PackNet releases it for the task in training)."""
+
 
 class MultiHeadPolicy(nn.Module):
     """Shared trunk + per-task tanh heads over normalised observations."""
@@ -28,7 +31,7 @@ class MultiHeadPolicy(nn.Module):
         self.normalizers: dict[int, Normalizer] = {}
         self.trunk_owner: dict[str, torch.Tensor] = {}
         """Optional task ownership of trunk weights (PackNet): head j uses only weights owned by tasks ≤ j; the free
-        ones (owner -1, released for the task in training) only the newest head, which trains them."""
+        ones (owner ``FREE``, released for the task in training) only the newest head, which trains them."""
 
     @property
     def tasks(self) -> list[int]:
@@ -70,7 +73,7 @@ class MultiHeadPolicy(nn.Module):
             w = m.weight.detach().clone()
             owner = self.trunk_owner.get(names[k]) if k < len(names) else None
             if owner is not None:
-                w[(owner > task) | ((owner < 0) & (not newest))] = 0.0
+                w[(owner > task) | ((owner == FREE) & (not newest))] = 0.0
             weights.append((w.cpu().numpy().T.copy(), m.bias.detach().cpu().numpy().copy()))
 
         def act(obs: np.ndarray) -> np.ndarray:

@@ -17,9 +17,7 @@ import torch
 from torch import nn
 
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
-from ssrl_core.policy import MultiHeadPolicy
-
-FREE = -1
+from ssrl_core.policy import FREE, MultiHeadPolicy
 
 
 class PackNet(ContinualMethod):

@@ -13,7 +13,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig, METHODS
 from ssrl_core.continual import ContinualLearner
 from ssrl_core.networks import Normalizer
-from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.policy import FREE, MultiHeadPolicy
 from tests.learner.synthetic import write_task_folder
 
 
@@ -72,12 +72,12 @@ def test_packnet_freezes_task_weights_and_masks_later_ones(bags, tmp_path):
 
 
 def test_packnet_old_heads_ignore_the_weights_released_for_the_task_in_training():
-    """Head j < newest uses no free weight (owner -1), however large; the newest head, which trains them, does."""
+    """Head j < newest uses no free weight (owner FREE), however large; the newest head, which trains them, does."""
     torch.manual_seed(0)
     policy = MultiHeadPolicy(5, 2, (8, 8))
     for task in (0, 1):
         policy.add_head(task, Normalizer(np.zeros(5, np.float32), np.ones(5, np.float32)))
-    owner = {n: torch.where(torch.rand_like(p) < 0.5, 0, -1).long() for n, p in policy.trunk.named_parameters()
+    owner = {n: torch.where(torch.rand_like(p) < 0.5, 0, FREE).long() for n, p in policy.trunk.named_parameters()
              if n.endswith("weight")}
     policy.trunk_owner = owner
     x = np.random.default_rng(1).normal(size=(16, 5))
@@ -85,7 +85,7 @@ def test_packnet_old_heads_ignore_the_weights_released_for_the_task_in_training(
     with torch.no_grad():
         for n, p in policy.trunk.named_parameters():
             if n in owner:
-                p[owner[n] == -1] *= 100.0
+                p[owner[n] == FREE] *= 100.0
     np.testing.assert_array_equal(policy.numpy_head(0)(x), old_head)
     assert not np.allclose(policy.numpy_head(1)(x), new_head)
 
