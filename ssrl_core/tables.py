@@ -359,14 +359,23 @@ def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: i
     return rows
 
 
-def teacher_row(results: list[dict[str, Any]]) -> list[float]:
-    """Per seed: the mean over tasks of the teachers' own-task returns (the ceiling of distillation)."""
+def teacher_sets(results: list[dict[str, Any]]) -> dict[tuple[int, tuple[float, ...]], float]:
+    """Each distinct set of teachers the trials distilled: (seed, own-task returns) → their mean (the ceiling).
+
+    A seed's teachers have one cache key wherever they are trained, but retrained on another CPU they
+    compute differently and are another set (their recorded returns differ); each set is one sample."""
     n_tasks = len(results[0]["matrix"])
-    per_seed: dict[int, list[float]] = {}
+    sets: dict[tuple[int, tuple[float, ...]], float] = {}
     for r in results:
         if r.get("teachers") and len(r["teachers"]) == n_tasks:
-            per_seed[r["config"]["seed"]] = [info["return"] for info in r["teachers"].values()]
-    return [float(np.mean(v)) for _, v in sorted(per_seed.items())]
+            returns = tuple(float(info["return"]) for info in r["teachers"].values())
+            sets[(r["config"]["seed"], returns)] = float(np.mean(returns))
+    return dict(sorted(sets.items()))
+
+
+def teacher_row(results: list[dict[str, Any]]) -> list[float]:
+    """One value per distinct teacher set (:func:`teacher_sets`): the mean over tasks of the teachers' own-task returns."""
+    return list(teacher_sets(results).values())
 
 
 MIN_SEEDS = 3
@@ -419,6 +428,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     ceiling = teacher_row(results)
     if ceiling:
         extra = {"teachers μ_i on their own tasks (ceiling)": ceiling, **extra}
+    retrained = len(ceiling) - len({seed for seed, _ in teacher_sets(results)})
     everything = {**per, **extra}
     paper = PAPER.get((table, quality), {})
     col = PAPER_FAMILIES.index(family) if family in PAPER_FAMILIES else None
@@ -429,7 +439,10 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
           f"buffer {_buffers(trials)}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
           f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test; only rows of at least "
-          f"{MIN_SEEDS} seeds take part (the data's mean episode is a constant). Floors in italics.\n\n",
+          f"{MIN_SEEDS} seeds take part (the data's mean episode is a constant). Floors in italics."
+          + (f" The teachers' row counts each distinct set of teachers: {retrained} seed(s) were distilled from "
+             f"teachers retrained on another machine (same key, other returns), so its count exceeds the seeds'."
+             if retrained else "") + "\n\n",
           "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
           "|---|---:|---:|---:|---|---|---:|---:|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:

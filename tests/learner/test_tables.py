@@ -124,6 +124,29 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
 
 
+def test_the_ceiling_counts_each_teacher_set_once_and_a_retrained_set_apart(tmp_path):
+    """Two rows of seed 0 share their teachers (one sample); seed 1's teachers, retrained elsewhere, differ between rows."""
+    from ssrl_core.tables import Trial, teacher_row
+
+    def trial(label: str, seed: int) -> Trial:
+        return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher_steps": 1, "schedule": "sequential",
+                                                                   "steps": 1, "batch_size": 1, "buffer_size": 1,
+                                                                   "eval_episodes": 1})
+
+    def result(seed: int, teacher_return: float) -> dict:
+        return {"family": "cheetah-vel", "PER": 1.0, "BWT": 0.0, "matrix": [[1.0]], "curves": {"t": [[0, 1.0]]},
+                "config": {"seed": seed}, "teachers": {"t": {"key": "same", "return": teacher_return}}}
+
+    trials = [trial(label, s) for label in ("a", "b") for s in (0, 1)]
+    results = [result(0, 10.0), result(1, 20.0), result(0, 10.0), result(1, 40.0)]
+    assert teacher_row(results) == [10.0, 20.0, 40.0]
+    text = write_table("methods", trials, results, tmp_path, "t").read_text()
+    ceiling = next(line for line in text.splitlines() if "(ceiling)" in line)
+    assert ceiling.split(" | ")[1:3] == ["3", "23.3 ± 15.3"]
+    assert "1 seed(s) were distilled from teachers retrained" in text
+    assert "retrained" not in write_table("methods", trials[:2], results[:2], tmp_path, "u").read_text()
+
+
 def test_the_grid_takes_its_teacher_budget_from_the_family_the_data_record(tmp_path):
     from ssrl_core.config import BENCH_TEACHER_STEPS
 
