@@ -170,7 +170,19 @@ def run_trial(trial: Trial, cache: str, data: Any = None, teachers: dict[str, by
     start = time.time()
     results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False,
                                teacher_cache=teacher_dir, data=data, device=device).run()
-    return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node()}
+    return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node(), "cpu": cpu_model()}
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux ``/proc/cpuinfo``, else ``platform.processor()``): a trial's numbers
+    depend on it, since CPUs that round float operations differently train different policies."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def _write_once(path: Path, blob: bytes) -> None:
@@ -208,7 +220,7 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = No
 
 def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
     keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "diagnostics",
-            "trial_wall_s", "host", "device")
+            "trial_wall_s", "host", "cpu", "device")
     record = {"key": trial.key, "label": trial.label, "data": folder_hash(trial.bags),
               "bags": f"{Path(trial.bags).parent.name}/{Path(trial.bags).name}", "config": trial.config,
               **{k: results.get(k) for k in keep}}
