@@ -385,11 +385,6 @@ def teacher_sets(results: list[dict[str, Any]]) -> dict[tuple[int, tuple[float, 
     return dict(sorted(sets.items()))
 
 
-def teacher_row(results: list[dict[str, Any]]) -> list[float]:
-    """One value per distinct teacher set (:func:`teacher_sets`): the mean over tasks of the teachers' own-task returns."""
-    return list(teacher_sets(results).values())
-
-
 MIN_SEEDS = 3
 """Fewest seeds of a row for it to take part in a resolved ordering."""
 
@@ -437,10 +432,12 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     per = {label: [r["PER"] for r in rs] for label, rs in rows.items()}
     bwt = {label: [r["BWT"] for r in rs if r["BWT"] is not None] for label, rs in rows.items()}
     extra = dict(floor_rows or {})
-    ceiling = teacher_row(results)
+    sets = teacher_sets(results)
+    ceiling = list(sets.values())
     if ceiling:
         extra = {"teachers μ_i on their own tasks (ceiling)": ceiling, **extra}
-    retrained = len(ceiling) - len({seed for seed, _ in teacher_sets(results)})
+    set_seeds = [seed for seed, _ in sets]
+    retrained = len({seed for seed in set_seeds if set_seeds.count(seed) > 1})
     everything = {**per, **extra}
     paper = PAPER.get((table, quality), {})
     col = PAPER_FAMILIES.index(family) if family in PAPER_FAMILIES else None

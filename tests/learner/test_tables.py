@@ -8,7 +8,7 @@ import warnings
 
 import pytest
 
-from ssrl_core.tables import TABLES, floors, grid, resolved, run_grid, trial_summary, write_table
+from ssrl_core.tables import TABLES, Trial, floors, grid, resolved, run_grid, teacher_sets, trial_summary, write_table
 from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 
@@ -88,7 +88,7 @@ def test_resolved_is_welch_t_of_the_difference():
 def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(tmp_path, monkeypatch):
     """The data folder disappears once the driver has read it: trials and teachers must not open it.
     One trial raises; the others finish and keep their result files."""
-    from ssrl_core.tables import Trial, TrialsFailed
+    from ssrl_core.tables import TrialsFailed
 
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
     trials = grid("methods", str(bags), "smoke", [0], steps=20, eval_interval=20)
@@ -104,19 +104,19 @@ def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(
     assert len(list((tmp_path / "cache" / "teachers").glob("*.pt"))) == 2, "the teachers came home to the driver"
 
 
+def _table_trial(tmp_path, label: str, seed: int):
+    """A trial with just the config fields a table's header reads (for tables built from hand-made results)."""
+    return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher_steps": 1, "schedule": "sequential",
+                                                               "steps": 1, "batch_size": 1, "buffer_size": 1,
+                                                               "eval_episodes": 1})
+
+
 def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
-    from ssrl_core.tables import Trial
-
-    def trial(label: str, seed: int) -> Trial:
-        return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher_steps": 1, "schedule": "sequential",
-                                                                   "steps": 1, "batch_size": 1, "buffer_size": 1,
-                                                                   "eval_episodes": 1})
-
     def result(per: float) -> dict:
         return {"family": "cheetah-vel", "PER": per, "BWT": 0.0, "matrix": [[per]], "curves": {"t": [[0, per]]}}
 
     rows = [("high", [100.0, 101.0, 102.0]), ("low", [0.0, 1.0, 2.0]), ("two seeds", [500.0, 501.0])]
-    trials = [trial(label, s) for label, values in rows for s in range(len(values))]
+    trials = [_table_trial(tmp_path, label, s) for label, values in rows for s in range(len(values))]
     results = [result(v) for _, values in rows for v in values]
     text = write_table("methods", trials, results, tmp_path, "t", {"data, mean episode": [-5.0]}).read_text()
     lines = {line.split(" | ")[0].strip("| *"): line for line in text.splitlines() if line.startswith("| ")}
@@ -127,20 +127,13 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
 
 def test_the_ceiling_counts_each_teacher_set_once_and_a_retrained_set_apart(tmp_path):
     """Two rows of seed 0 share their teachers (one sample); seed 1's teachers, retrained elsewhere, differ between rows."""
-    from ssrl_core.tables import Trial, teacher_row
-
-    def trial(label: str, seed: int) -> Trial:
-        return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher_steps": 1, "schedule": "sequential",
-                                                                   "steps": 1, "batch_size": 1, "buffer_size": 1,
-                                                                   "eval_episodes": 1})
-
     def result(seed: int, teacher_return: float) -> dict:
         return {"family": "cheetah-vel", "PER": 1.0, "BWT": 0.0, "matrix": [[1.0]], "curves": {"t": [[0, 1.0]]},
                 "config": {"seed": seed}, "teachers": {"t": {"key": "same", "return": teacher_return}}}
 
-    trials = [trial(label, s) for label in ("a", "b") for s in (0, 1)]
+    trials = [_table_trial(tmp_path, label, s) for label in ("a", "b") for s in (0, 1)]
     results = [result(0, 10.0), result(1, 20.0), result(0, 10.0), result(1, 40.0)]
-    assert teacher_row(results) == [10.0, 20.0, 40.0]
+    assert list(teacher_sets(results).values()) == [10.0, 20.0, 40.0]
     text = write_table("methods", trials, results, tmp_path, "t").read_text()
     ceiling = next(line for line in text.splitlines() if "(ceiling)" in line)
     assert ceiling.split(" | ")[1:3] == ["3", "23.3 ± 15.3"]
