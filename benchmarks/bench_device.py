@@ -15,7 +15,6 @@ Writes ``benchmarks/results/device-throughput.md`` and prints it.
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from ssrl_core.bag import read_transitions  # noqa: E402
 from ssrl_core.config import DynamicsConfig, TD3BCConfig  # noqa: E402
 from ssrl_core.device import describe, resolve_device  # noqa: E402
 from ssrl_core.dynamics import train_ensemble  # noqa: E402
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.teachers import train_teacher  # noqa: E402
 
 PAPER_STEPS, TASKS, ROWS = 150_000, 5, 11
@@ -66,7 +66,7 @@ def main() -> None:
     torch.set_num_threads(1)
     data, _ = read_transitions(args.bag)
     devices = [resolve_device("cpu")] + [torch.device(f"cuda:{i}") for i in range(torch.cuda.device_count())]
-    lines = [f"# Learner throughput per device\n\nMachine: {platform.machine()}, torch {torch.__version__}, 1 CPU thread; "
+    lines = [f"# Learner throughput per device\n\nMachine: {cpu_model()}, torch {torch.__version__}, 1 CPU thread; "
              f"data {args.bag} ({len(data)} transitions); {args.steps} timed updates per measure.\n\n",
              "| device | TD3+BC updates/s | ensemble updates/s | paper Table I, one family (extrapolated h) |\n"
              "|---|---:|---:|---:|\n"]

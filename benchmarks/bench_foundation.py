@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from ssrl_core.bag import TRANSITION_TOPIC, TRANSITION_TYPE, BagWriter, encode_float64_multiarray, iter_transitions  # noqa: E402
 from ssrl_core.data import Transition, layout_sizes, pack_transition  # noqa: E402
 from ssrl_core.envs import TaskEnv  # noqa: E402
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.msgdefs import msgdef  # noqa: E402
 
 BIN = Path(sys.executable).parent
@@ -142,7 +143,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--messages", type=int, default=20000)
     args = parser.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     bare = bare_env(args.family, args.steps)
     ros, _ = ros_lockstep(args.family, args.steps, None)
     with tempfile.TemporaryDirectory() as tmp:

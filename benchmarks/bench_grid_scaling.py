@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -20,6 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.tables import grid, run_grid  # noqa: E402
 
 
@@ -41,7 +41,7 @@ def main() -> None:
         shutil.rmtree(work, ignore_errors=True)
         print(f"{cpus} CPU(s): {rows[-1][1]:.1f} s", flush=True)
     base = rows[0][1]
-    text = [f"# Grid wall time against CPUs\n\nMachine: {platform.machine()}, {os.cpu_count()} cores; {len(trials)} trials "
+    text = [f"# Grid wall time against CPUs\n\nMachine: {cpu_model()}, {os.cpu_count()} cores; {len(trials)} trials "
             f"(Table III rows at smoke scale on {args.bags}, seeds {args.seeds}), shared teachers first, empty cache each time.\n\n",
             "A timing, not a learning result: the trials' returns are not compared here, so the floor rows "
             "(zero action, uniform random, data, teachers) of the learning tables do not apply.\n\n",

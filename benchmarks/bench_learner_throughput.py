@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -27,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ssrl_core.bag import read_transitions  # noqa: E402
 from ssrl_core.config import DynamicsConfig, MBTSConfig  # noqa: E402
 from ssrl_core.dynamics import GaussianEnsemble  # noqa: E402
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.networks import Normalizer, mlp  # noqa: E402
 from ssrl_core.selection import pca_select, split_trajectories  # noqa: E402
 from ssrl_core.stitching import stitch, train_mbts  # noqa: E402
@@ -109,7 +109,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     data, _ = read_transitions(args.bag)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, 1 thread; data {args.bag} ({len(data)} transitions)\n")
+    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}, 1 thread; data {args.bag} ({len(data)} transitions)\n")
     rows = []
     ours = ours_td3bc(data, args.steps)
     peer = d3rlpy_td3bc(data, args.steps)

@@ -13,7 +13,6 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ssrl_core.config import LearnConfig  # noqa: E402
 from ssrl_core.continual import ContinualLearner  # noqa: E402
 
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.metrics import matrix_markdown  # noqa: E402
 
 METHODS = ("ss-rl", "finetune", "multitask")
@@ -52,7 +52,7 @@ def main() -> None:
     cfg = LearnConfig.for_scale(args.scale)
     names = [t["family"] + f"-{t['index']}" for t in results[methods[0]]["sequence"]["tasks"]]
     lines = [f"# Learning quality, {args.scale} scale, {args.bags}, seed {args.seed}\n\n",
-             f"Machine: {platform.machine()}, {os.cpu_count()} cores, no GPU; {args.jobs} runs at a time, 1 torch thread each; "
+             f"Machine: {cpu_model()}, {os.cpu_count()} cores, no GPU; {args.jobs} runs at a time, 1 torch thread each; "
              f"total wall time {time.time() - start:.0f} s.\n",
              f"Budget per method: {cfg.steps} phase-1 updates per task (batch {cfg.batch_size}), buffer {cfg.buffer_size} "
              f"trajectories of ≤ {cfg.segment_length} steps, {cfg.eval_episodes} evaluation episodes of {cfg.max_episode_steps} steps.\n\n",

@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
+from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.policy import MultiHeadPolicy  # noqa: E402
 
 BIN = Path(sys.executable).parent
@@ -84,7 +85,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--horizon", type=int, default=1000)
     args = parser.parse_args()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; checkpoint {args.checkpoint}\n")
+    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; checkpoint {args.checkpoint}\n")
     (r50, r99), (l50, l99) = latency(args.checkpoint, args.n)
     print(f"| observation → action, {args.n} round trips | p50 (ms) | p99 (ms) |\n|---|---:|---:|")
     print(f"| through policy_node over ROS 2 (loopback) | {r50:.3f} | {r99:.3f} |")

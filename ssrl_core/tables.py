@@ -34,6 +34,7 @@ import numpy as np
 from ssrl_core.bag import folder_family
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
+from ssrl_core.machine import cpu_model
 
 from ssrl_core.metrics import plot_method_curves
 
@@ -171,18 +172,6 @@ def run_trial(trial: Trial, cache: str, data: Any = None, teachers: dict[str, by
     results = ContinualLearner(trial.bags, run_dir, LearnConfig.from_dict(trial.config), progress=False,
                                teacher_cache=teacher_dir, data=data, device=device).run()
     return {**results, "trial_wall_s": round(time.time() - start, 1), "host": platform.node(), "cpu": cpu_model()}
-
-
-def cpu_model() -> str:
-    """The CPU's model name (Linux ``/proc/cpuinfo``, else ``platform.processor()``): a trial's numbers
-    depend on it, since CPUs that round float operations differently train different policies."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _write_once(path: Path, blob: bytes) -> None:
