@@ -26,13 +26,14 @@ import numpy as np
 def _curve(algorithm: str, family: str, task_index: int, steps: int, interval: int) -> tuple[dict[int, float], float]:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from ssrl_core.collect import ONLINE_KWARGS, _rollout, online_learner
+    from ssrl_core.collect import ONLINE_KWARGS, online_learner
     from ssrl_core.envs import TaskEnv
+    from ssrl_core.evaluate import episode_returns
     from ssrl_core.tasks import sample_sequence
 
     task = sample_sequence(family, 0).tasks[task_index]
     seed = task.index  # the collector's seed for collector seed 0
-    env, eval_env = TaskEnv(family, task), TaskEnv(family, task)
+    env = TaskEnv(family, task)
     curve: dict[int, float] = {}
     eval_time = [0.0]
 
@@ -41,8 +42,8 @@ def _curve(algorithm: str, family: str, task_index: int, steps: int, interval: i
             if self.num_timesteps % interval == 0:
                 t = time.perf_counter()
                 policy = self.model.policy
-                curve[self.num_timesteps] = float(np.mean(_rollout(
-                    eval_env, lambda o: policy.predict(o, deterministic=True)[0], 5, seed + 20_000)))
+                curve[self.num_timesteps] = float(np.mean(episode_returns(
+                    lambda o: policy.predict(o, deterministic=True)[0], task, 5, seed + 20_000)))
                 eval_time[0] += time.perf_counter() - t
                 print(f"{algorithm} {self.num_timesteps} {curve[self.num_timesteps]:.1f}", flush=True)
             return True

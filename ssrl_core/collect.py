@@ -50,6 +50,7 @@ from ssrl_core.collect_state import RunState, load_run, save_run, state_dir
 from ssrl_core.config import CollectConfig
 from ssrl_core.data import Transition
 from ssrl_core.envs import TaskEnv
+from ssrl_core.evaluate import episode_returns
 from ssrl_core.tasks import TaskSequence, TaskSpec, sample_sequence
 
 log = logging.getLogger(__name__)
@@ -120,25 +121,17 @@ class _Recorder(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def _rollout(env: TaskEnv, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int) -> list[float]:
-    returns = []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        done, ret = False, 0.0
-        while not done:
-            obs, r, term, trunc, _ = env.step(act(obs))
-            ret += float(r)
-            done = term or trunc
-        returns.append(ret)
-    return returns
-
-
 def floor_returns(env: TaskEnv, episodes: int, seed: int) -> tuple[float, float]:
-    """Mean returns of uniform-random and of zero actions on ``env``'s task (reset seeds ``seed + 10000 + k``)."""
+    """Mean returns of uniform-random and of zero actions on ``env``'s task and horizon (reset seeds
+    ``seed + 10000 + k``, :func:`ssrl_core.evaluate.episode_returns`)."""
     rng = np.random.default_rng(seed)
     shape = env.action_space.shape
-    random_return = float(np.mean(_rollout(env, lambda _o: rng.uniform(-1, 1, shape), episodes, seed + 10_000)))
-    zero_return = float(np.mean(_rollout(env, lambda _o: np.zeros(shape), episodes, seed + 10_000)))
+
+    def returns(act: Callable[[np.ndarray], np.ndarray]) -> float:
+        return float(np.mean(episode_returns(act, env.task, episodes, seed + 10_000, env.max_episode_steps)))
+
+    random_return = returns(lambda _o: rng.uniform(-1, 1, shape))
+    zero_return = returns(lambda _o: np.zeros(shape))
     return random_return, zero_return
 
 
@@ -230,8 +223,8 @@ def collect_task(cfg: CollectConfig, sequence: TaskSequence, task: TaskSpec, out
             n = self.num_timesteps
             if n % cfg.eval_interval == 0 and n >= cfg.learning_starts:
                 policy = self.model.policy
-                ret = float(np.mean(_rollout(eval_env, lambda o: policy.predict(o, deterministic=True)[0],
-                                             cfg.eval_episodes, seed + 20_000)))
+                ret = float(np.mean(episode_returns(lambda o: policy.predict(o, deterministic=True)[0], task,
+                                                    cfg.eval_episodes, seed + 20_000, cfg.max_episode_steps)))
                 evals.append((n, ret))
                 snapshots[n] = actor_snapshot(policy.actor_state)
                 rate = (n - done_before) / (time.time() - start)
