@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ssrl_core.bag import iter_transitions, read_info, read_transitions
-from ssrl_core.collect import bag_path, collect, medium_slice
-from ssrl_core.config import CollectConfig
+from ssrl_core.collect import ONLINE_KWARGS, bag_path, collect, medium_slice, online_learner
+from ssrl_core.config import ALGORITHMS, CollectConfig
 from ssrl_core.tasks import TaskSequence
 
 
@@ -32,6 +32,14 @@ def test_medium_rule_reference_threshold_and_floor():
     assert CollectConfig.for_scale("bench", "cheetah-vel").medium_base == "random"
     with pytest.raises(ValueError, match="medium_base"):
         CollectConfig.for_scale("smoke", medium_base="zero").validate()
+
+
+def test_every_configurable_algorithm_has_a_learner_and_settings():
+    assert set(ONLINE_KWARGS) == set(ALGORITHMS), "CollectConfig accepts exactly the learners collect can build"
+    names = {a: online_learner(a).__name__ for a in ALGORITHMS}
+    assert names == {"sac": "SAC", "crossq": "CrossQ"}
+    with pytest.raises(ValueError, match="algorithm must be one of sac, crossq"):
+        CollectConfig.for_scale("smoke", algorithm="td3").validate()
 
 
 @pytest.mark.slow
