@@ -21,7 +21,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ssrl_core.config import LearnConfig  # noqa: E402
 from ssrl_core.continual import ContinualLearner  # noqa: E402
-
 from ssrl_core.machine import cpu_model  # noqa: E402
 from ssrl_core.metrics import matrix_markdown  # noqa: E402
 

@@ -35,7 +35,6 @@ from ssrl_core.bag import folder_family
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
 from ssrl_core.machine import cpu_model
-
 from ssrl_core.metrics import plot_method_curves
 
 log = logging.getLogger(__name__)
