@@ -8,7 +8,13 @@ and reports per old task j (j < last task):
 * ``mse_data``: the same over all states of D_j (what the task's evaluation visits, roughly);
 * ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
 * ``zero_action``, ``uniform_random``: the floors of task j over the same evaluation episodes
-  (:func:`ssrl_core.evaluate.task_floors`), beside the head's final return.
+  (:func:`ssrl_core.evaluate.task_floors`), beside the head's final return;
+* ``falls``, ``mean_steps``: head j rolled out again over the learner's evaluation episodes
+  (:func:`ssrl_core.evaluate.episode_records`, reset seeds ``seed*1000 + k``): how many episodes
+  the environment ended early (the robot fell: no more survival reward) and their mean length;
+  ``replayed_return`` is those episodes' mean return, equal to ``final_return`` when run on the
+  CPU the trial ran on; ``teacher_falls``, ``teacher_steps`` and ``teacher_return`` are the same
+  for μ_j on the same episodes.
 
     .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL|Vanilla ER" --out benchmarks/results
 """
@@ -25,7 +31,7 @@ import torch
 from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
-from ssrl_core.evaluate import task_floors
+from ssrl_core.evaluate import episode_records, task_floors
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.teachers import load_or_train
 
@@ -38,6 +44,39 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
         d = torch.from_numpy(data[i:i + chunk].astype(np.float32))
         out.append(torch.cdist(d, b).min(dim=1).values)
     return float(torch.cat(out).mean())
+
+
+def per_step(rs: list[dict], ret: str, steps: str) -> float:
+    """Return per step pooled over the episodes of ``rs`` (each line holds equally many episodes)."""
+    return sum(r[ret] for r in rs) / sum(r[steps] for r in rs)
+
+
+def render(out: list[dict], rows: list[str]) -> str:
+    """The Markdown report: a line per (row, seed, old task), then each row's means and falls.
+
+    ``return per step`` is the replayed episodes' return over their steps (zero action earns about
+    1 per step on ant-dir, its survival reward): below it, a head loses return while upright."""
+    md = ["| row | seed | old task | final return | replayed return | falls (head, μ_j) | mean steps (head, μ_j) | return per step (head, μ_j) | *zero action* | "
+          "*uniform random* | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
+    md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | {r['replayed_return']:.1f} | "
+           f"{r['falls']}, {r['teacher_falls']} of {r['episodes']} | {r['mean_steps']:.0f}, {r['teacher_steps']:.0f} | "
+           f"{r['replayed_return'] / r['mean_steps']:.2f}, {r['teacher_return'] / r['teacher_steps']:.2f} | "
+           f"*{r['zero_action']:.1f}* | "
+           f"*{r['uniform_random']:.1f}* | {r['mse_buffer']:.4f} | "
+           f"{r['mse_data']:.4f} | {r['coverage']:.2f} | {r['buffer_states']} |\n" for r in out]
+    summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean D_j → B_j distance | old heads' falls | μ_j's falls | "
+               "return per step (heads, μ_j) |\n|---|---:|---:|---:|---:|---:|---:|\n"]
+    for label in rows:
+        rs = [r for r in out if r["label"] == label]
+        if rs:
+            n = sum(r["episodes"] for r in rs)
+            summary.append(f"| {label} | {np.mean([r['mse_buffer'] for r in rs]):.4f} | "
+                           f"{np.mean([r['mse_data'] for r in rs]):.4f} | {np.mean([r['coverage'] for r in rs]):.2f} | "
+                           f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
+                           f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
+                           f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
+    return "".join(md + summary)
 
 
 def main() -> None:
@@ -81,7 +120,15 @@ def main() -> None:
             def mse(states: np.ndarray) -> float:
                 return float(np.mean((head(states) - teacher.act_raw(states)) ** 2))
 
+            episodes = episode_records(head, seq[j], cfg.eval_episodes, cfg.seed * 1000, cfg.max_episode_steps)
+            teacher_episodes = episode_records(teacher.act_raw, seq[j], cfg.eval_episodes, cfg.seed * 1000,
+                                               cfg.max_episode_steps)
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
+                        "replayed_return": float(np.mean([e[0] for e in episodes])),
+                        "falls": sum(e[2] for e in episodes), "mean_steps": float(np.mean([e[1] for e in episodes])),
+                        "teacher_falls": sum(e[2] for e in teacher_episodes), "episodes": len(episodes),
+                        "teacher_return": float(np.mean([e[0] for e in teacher_episodes])),
+                        "teacher_steps": float(np.mean([e[1] for e in teacher_episodes])),
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
                         "mse_buffer": mse(buf_obs), "mse_data": mse(data[j].obs),
@@ -91,19 +138,9 @@ def main() -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
-    md = ["| row | seed | old task | final return | *zero action* | *uniform random* | MSE on B_j | MSE on D_j | "
-          "D_j → B_j distance | buffer states |\n", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
-    md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | *{r['zero_action']:.1f}* | "
-           f"*{r['uniform_random']:.1f}* | {r['mse_buffer']:.4f} | "
-           f"{r['mse_data']:.4f} | {r['coverage']:.2f} | {r['buffer_states']} |\n" for r in out]
-    summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean D_j → B_j distance |\n|---|---:|---:|---:|\n"]
-    for label in rows:
-        rs = [r for r in out if r["label"] == label]
-        if rs:
-            summary.append(f"| {label} | {np.mean([r['mse_buffer'] for r in rs]):.4f} | "
-                           f"{np.mean([r['mse_data'] for r in rs]):.4f} | {np.mean([r['coverage'] for r in rs]):.2f} |\n")
-    (Path(args.out) / f"{name}.md").write_text("".join(md + summary))
-    print("".join(summary))
+    report = render(out, rows)
+    (Path(args.out) / f"{name}.md").write_text(report)
+    print(report[report.index("\n\n"):])
 
 
 if __name__ == "__main__":
