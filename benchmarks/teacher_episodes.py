@@ -5,7 +5,9 @@
 Loads μ_i from the shared teacher cache (trains it there when absent, as the tables would)
 and runs ``--episodes`` episodes with reset seeds ``seed*1000 + k``, the learner's evaluation
 seeds, so the first ``eval_episodes`` are the ones behind the teacher's recorded return.
-A fall is an episode the environment terminated before its time limit.
+A fall is an episode the environment terminated before its time limit. It also prints how
+far μ_i's actions lie from the data's on the data's states (mean squared difference, the
+behaviour-cloning term of TD3+BC), so a teacher that the Q term pulled off its data shows it.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ def main() -> None:
     teacher = load_or_train(args.cache, data[args.task], task, cfg)
     assert teacher is not None
     print(f"{task.name}, teacher of {cfg.teacher_steps} updates (seed {args.seed}); recorded return {teacher.info['return']:.1f}")
+    gap = float(np.mean((teacher.act_raw(data[args.task].obs) - data[args.task].actions) ** 2))
+    print(f"mean squared difference from the data's actions on its {len(data[args.task].obs)} states: {gap:.3f}")
     records = episode_records(teacher.act_raw, task, args.episodes, args.seed * 1000, cfg.max_episode_steps)
     for k, (total, steps, fell) in enumerate(records):
         print(f"episode {k}: return {total:.1f}, {steps} steps{', fell' if fell else ''}")
