@@ -46,6 +46,13 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
     return float(torch.cat(out).mean())
 
 
+def rollout(act, task, cfg: LearnConfig) -> tuple[float, float, int]:
+    """Mean return, mean length and falls over the learner's evaluation episodes (:func:`episode_records`)."""
+    records = episode_records(act, task, cfg.eval_episodes, cfg.seed * 1000, cfg.max_episode_steps)
+    return (float(np.mean([r for r, _, _ in records])), float(np.mean([n for _, n, _ in records])),
+            sum(fell for _, _, fell in records))
+
+
 def per_step(rs: list[dict], ret: str, steps: str) -> float:
     """Return per step pooled over the episodes of ``rs`` (each line holds equally many episodes)."""
     return sum(r[ret] for r in rs) / sum(r[steps] for r in rs)
@@ -94,6 +101,7 @@ def main() -> None:
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
     floors: dict[tuple[str, int], list[dict[str, float]]] = {}
+    teacher_rollouts: dict[str, tuple[float, float, int]] = {}  # a teacher is shared by every row of its seed
     out = []
     for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
         run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
@@ -120,15 +128,13 @@ def main() -> None:
             def mse(states: np.ndarray) -> float:
                 return float(np.mean((head(states) - teacher.act_raw(states)) ** 2))
 
-            episodes = episode_records(head, seq[j], cfg.eval_episodes, cfg.seed * 1000, cfg.max_episode_steps)
-            teacher_episodes = episode_records(teacher.act_raw, seq[j], cfg.eval_episodes, cfg.seed * 1000,
-                                               cfg.max_episode_steps)
+            if teacher.info["key"] not in teacher_rollouts:
+                teacher_rollouts[teacher.info["key"]] = rollout(teacher.act_raw, seq[j], cfg)
+            ret, steps, falls = rollout(head, seq[j], cfg)
+            t_ret, t_steps, t_falls = teacher_rollouts[teacher.info["key"]]
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
-                        "replayed_return": float(np.mean([e[0] for e in episodes])),
-                        "falls": sum(e[2] for e in episodes), "mean_steps": float(np.mean([e[1] for e in episodes])),
-                        "teacher_falls": sum(e[2] for e in teacher_episodes), "episodes": len(episodes),
-                        "teacher_return": float(np.mean([e[0] for e in teacher_episodes])),
-                        "teacher_steps": float(np.mean([e[1] for e in teacher_episodes])),
+                        "replayed_return": ret, "falls": falls, "mean_steps": steps, "episodes": cfg.eval_episodes,
+                        "teacher_return": t_ret, "teacher_steps": t_steps, "teacher_falls": t_falls,
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
                         "mse_buffer": mse(buf_obs), "mse_data": mse(data[j].obs),
