@@ -408,12 +408,15 @@ def _buffers(trials: list[Trial]) -> str:
 
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
                 floor_rows: dict[str, list[float]] | None = None) -> Path:
-    """Markdown and CSV (PER ↑, BWT ↓, mean ± std over seeds; floors; resolved orderings) and the curves PNG."""
+    """Markdown and CSV (PER ↑, BWT ↓ of Eq. 14, mean ± std over seeds; each seed's PER; floors; resolved
+    orderings) and the curves PNG."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict[str, Any]]] = {}
+    by_seed: dict[str, dict[int, float]] = {}
     for t, r in zip(trials, results):
         rows.setdefault(t.label, []).append(r)
+        by_seed.setdefault(t.label, {})[t.config["seed"]] = r["PER"]
     family = results[0]["family"]
     quality = Path(trials[0].bags).name
     seeds = sorted({t.config["seed"] for t in trials})
@@ -440,11 +443,12 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
           + (f" The teachers' row counts each distinct set of teachers: {retrained} seed(s) were distilled from "
              f"teachers retrained on another machine (same key, other returns), so its count exceeds the seeds'."
              if retrained else "") + "\n\n",
-          "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT |\n"
-          "|---|---:|---:|---:|---|---|---:|---:|\n"]
+          "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT | PER per seed |\n"
+          "|---|---:|---:|---:|---|---|---:|---:|---|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "family", "quality", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std", "floor"])
+        w.writerow(["method", "family", "quality", "seeds", "PER_mean", "PER_std", "BWT_mean", "BWT_std", "floor",
+                    "PER_per_seed"])
         def eligible(label: str, values: list[float]) -> bool:
             """Part of a resolved claim: a row of at least MIN_SEEDS seeds, or a constant (the data's mean episode)."""
             return len(values) >= MIN_SEEDS or label == "data, mean episode"
@@ -460,11 +464,13 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             pp = f"{p[2 * col]:.1f}" if p and col is not None else ""
             pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""
             name_cell = f"*{label}*" if is_floor else label
+            seeds_cell = "" if is_floor else ", ".join(f"{s}: {v:.1f}" for s, v in sorted(by_seed[label].items()))
             md.append(f"| {name_cell} | {len(values)} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
-                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} |\n")
+                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} | {seeds_cell} |\n")
             b = bwt.get(label, []) if not is_floor else []
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
-                        np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor)])
+                        np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor),
+                        seeds_cell.replace(", ", ";")])
     (out / f"{name}.md").write_text("".join(md))
     curves = {label: [r["curves"] for r in rs] for label, rs in rows.items()}
     plot_method_curves(curves, out / f"{name}-curves.png", f"{TABLES[table]['title']}, {family}")

@@ -123,6 +123,8 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     assert "| low, data, mean episode |" in lines["high"], "three seeds each: resolved"
     assert lines["two seeds"].split(" | ")[4] == "", "a row of two seeds resolves nothing, however far apart"
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
+    assert lines["low"].split(" | ")[-1] == "0: 0.0, 1: 1.0, 2: 2.0 |", "each seed's PER, by seed"
+    assert lines["data, mean episode"].split(" | ")[-1] == " |", "a floor has no seeds of its own here"
 
 
 def test_the_ceiling_counts_each_teacher_set_once_and_a_retrained_set_apart(tmp_path):
