@@ -464,13 +464,13 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             pp = f"{p[2 * col]:.1f}" if p and col is not None else ""
             pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""
             name_cell = f"*{label}*" if is_floor else label
-            seeds_cell = "" if is_floor else ", ".join(f"{s}: {v:.1f}" for s, v in sorted(by_seed[label].items()))
+            seed_pers = [] if is_floor else [f"{s}: {v:.1f}" for s, v in sorted(by_seed[label].items())]
             md.append(f"| {name_cell} | {len(values)} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
-                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} | {seeds_cell} |\n")
+                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} | {', '.join(seed_pers)} |\n")
             b = bwt.get(label, []) if not is_floor else []
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
                         np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor),
-                        seeds_cell.replace(", ", ";")])
+                        ";".join(seed_pers)])
     (out / f"{name}.md").write_text("".join(md))
     curves = {label: [r["curves"] for r in rs] for label, rs in rows.items()}
     plot_method_curves(curves, out / f"{name}-curves.png", f"{TABLES[table]['title']}, {family}")
