@@ -7,6 +7,12 @@ and reports per old task j (j < last task):
 * ``mse_buffer``: mean squared error of head j against μ_j on the states of B_j (what Eq. 13 trains);
 * ``mse_data``: the same over all states of D_j (what the task's evaluation visits, roughly);
 * ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
+  rows that keep no buffer (EWC, Multitask, ...) show ``mse_buffer`` and ``coverage`` as none;
+* ``mse_teacher_path``, ``mse_own_path``: the same error over the states μ_j visits in its
+  evaluation episodes, and over those head j visits in its own (below): where the return is
+  earned, and where a head that leaves μ_j's path ends up;
+* ``mse_data_by_task``: head j's error on D_j at the end of task j, j + 1, ... (the run's
+  ``task<k>-phase3.pt`` checkpoints): when the off-buffer error grows;
 * ``zero_action``, ``uniform_random``: the floors of task j over the same evaluation episodes
   (:func:`ssrl_core.evaluate.task_floors`), beside the head's final return;
 * ``falls``, ``mean_steps``: head j rolled out again over the learner's evaluation episodes
@@ -46,11 +52,27 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
     return float(torch.cat(out).mean())
 
 
-def rollout(act, task, cfg: LearnConfig) -> tuple[float, float, int]:
-    """Mean return, mean length and falls over the learner's evaluation episodes (:func:`episode_records`)."""
-    records = episode_records(act, task, cfg.eval_episodes, cfg.seed * 1000, cfg.max_episode_steps)
+def rollout(act, task, cfg: LearnConfig) -> tuple[float, float, int, np.ndarray]:
+    """Mean return, mean length, falls and the visited states over the learner's evaluation episodes
+    (:func:`episode_records`)."""
+    visited: list[np.ndarray] = []
+
+    def recording(obs: np.ndarray) -> np.ndarray:
+        visited.append(np.array(obs, dtype=np.float32))
+        return act(obs)
+
+    records = episode_records(recording, task, cfg.eval_episodes, cfg.seed * 1000, cfg.max_episode_steps)
     return (float(np.mean([r for r, _, _ in records])), float(np.mean([n for _, n, _ in records])),
-            sum(fell for _, _, fell in records))
+            sum(fell for _, _, fell in records), np.stack(visited))
+
+
+def _num(value: float | None, digits: int) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def _mean(rs: list[dict], field: str) -> float | None:
+    values = [r[field] for r in rs if r.get(field) is not None]
+    return float(np.mean(values)) if values else None
 
 
 def per_step(rs: list[dict], ret: str, steps: str) -> float:
@@ -64,22 +86,27 @@ def render(out: list[dict], rows: list[str]) -> str:
     ``return per step`` is the replayed episodes' return over their steps (zero action earns about
     1 per step on ant-dir, its survival reward): below it, a head loses return while upright."""
     md = ["| row | seed | old task | final return | replayed return | falls (head, μ_j) | mean steps (head, μ_j) | return per step (head, μ_j) | *zero action* | "
-          "*uniform random* | MSE on B_j | MSE on D_j | D_j → B_j distance | buffer states |\n",
-          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
+          "*uniform random* | MSE on B_j | MSE on D_j | MSE on D_j after task j, j+1, … | MSE on μ_j's path | MSE on own path | "
+          "D_j → B_j distance | buffer states |\n",
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|\n"]
     md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | {r['replayed_return']:.1f} | "
            f"{r['falls']}, {r['teacher_falls']} of {r['episodes']} | {r['mean_steps']:.0f}, {r['teacher_steps']:.0f} | "
            f"{r['replayed_return'] / r['mean_steps']:.2f}, {r['teacher_return'] / r['teacher_steps']:.2f} | "
            f"*{r['zero_action']:.1f}* | "
-           f"*{r['uniform_random']:.1f}* | {r['mse_buffer']:.4f} | "
-           f"{r['mse_data']:.4f} | {r['coverage']:.2f} | {r['buffer_states']} |\n" for r in out]
-    summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean D_j → B_j distance | old heads' falls | μ_j's falls | "
-               "return per step (heads, μ_j) |\n|---|---:|---:|---:|---:|---:|---:|\n"]
+           f"*{r['uniform_random']:.1f}* | {_num(r['mse_buffer'], 4)} | {r['mse_data']:.4f} | "
+           f"{', '.join(f'{v:.3f}' for _, v in sorted((r.get('mse_data_by_task') or {}).items())) or '–'} | "
+           f"{_num(r.get('mse_teacher_path'), 4)} | {_num(r.get('mse_own_path'), 4)} | "
+           f"{_num(r['coverage'], 2)} | {r['buffer_states']} |\n" for r in out]
+    summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean MSE on μ_j's path | mean MSE on own path | "
+               "mean D_j → B_j distance | old heads' falls | μ_j's falls | "
+               "return per step (heads, μ_j) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
     for label in rows:
         rs = [r for r in out if r["label"] == label]
         if rs:
             n = sum(r["episodes"] for r in rs)
-            summary.append(f"| {label} | {np.mean([r['mse_buffer'] for r in rs]):.4f} | "
-                           f"{np.mean([r['mse_data'] for r in rs]):.4f} | {np.mean([r['coverage'] for r in rs]):.2f} | "
+            summary.append(f"| {label} | {_num(_mean(rs, 'mse_buffer'), 4)} | {_num(_mean(rs, 'mse_data'), 4)} | "
+                           f"{_num(_mean(rs, 'mse_teacher_path'), 4)} | {_num(_mean(rs, 'mse_own_path'), 4)} | "
+                           f"{_num(_mean(rs, 'coverage'), 2)} | "
                            f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
                            f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
                            f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
@@ -101,7 +128,7 @@ def main() -> None:
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
     floors: dict[tuple[str, int], list[dict[str, float]]] = {}
-    teacher_rollouts: dict[str, tuple[float, float, int]] = {}  # a teacher is shared by every row of its seed
+    teacher_rollouts: dict[str, tuple[float, float, int, np.ndarray]] = {}  # a teacher is shared by every row of its seed
     out = []
     for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
         run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
@@ -118,28 +145,34 @@ def main() -> None:
         ck = load_checkpoint(run)
         policy = MultiHeadPolicy.from_checkpoint_state(ck["policy"])
         last = len(seq) - 1
+        task_ends = {k: MultiHeadPolicy.from_checkpoint_state(load_checkpoint(path)["policy"])
+                     for k in range(last + 1) if (path := run.with_name(f"task{k}-phase3.pt")).exists()}
         for j in range(last):
             teacher = load_or_train(Path(args.cache) / "teachers", data[j], seq[j], cfg)
             assert teacher is not None
-            buf_obs = ck["buffers"][str(j)]["obs"].numpy()
+            kept = (ck.get("buffers") or {}).get(str(j))
+            buf_obs = kept["obs"].numpy() if kept is not None else None
             head = policy.numpy_head(j)
             norm = policy.normalizers[j]
 
-            def mse(states: np.ndarray) -> float:
-                return float(np.mean((head(states) - teacher.act_raw(states)) ** 2))
+            def mse(states: np.ndarray, act=head) -> float:
+                return float(np.mean((act(states) - teacher.act_raw(states)) ** 2))
 
             if teacher.info["key"] not in teacher_rollouts:
                 teacher_rollouts[teacher.info["key"]] = rollout(teacher.act_raw, seq[j], cfg)
-            ret, steps, falls = rollout(head, seq[j], cfg)
-            t_ret, t_steps, t_falls = teacher_rollouts[teacher.info["key"]]
+            ret, steps, falls, own_path = rollout(head, seq[j], cfg)
+            t_ret, t_steps, t_falls, teacher_path = teacher_rollouts[teacher.info["key"]]
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
                         "replayed_return": ret, "falls": falls, "mean_steps": steps, "episodes": cfg.eval_episodes,
                         "teacher_return": t_ret, "teacher_steps": t_steps, "teacher_falls": t_falls,
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
-                        "mse_buffer": mse(buf_obs), "mse_data": mse(data[j].obs),
-                        "coverage": nearest_distance(norm(data[j].obs), norm(buf_obs)),
-                        "buffer_states": len(buf_obs)})
+                        "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse(data[j].obs),
+                        "mse_teacher_path": mse(teacher_path), "mse_own_path": mse(own_path),
+                        "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j)) for k, pi in task_ends.items()
+                                             if k >= j and j in pi.tasks},
+                        "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),
+                        "buffer_states": 0 if buf_obs is None else len(buf_obs)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"

@@ -20,7 +20,7 @@ from typing import Any
 from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
-           "ss-rl-no-mbts", "ss-rl-coverage")
+           "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored")
 """Learners of this loop: SS-RL, the baselines of the paper, the ablations and one variant (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
@@ -155,7 +155,8 @@ class LearnConfig:
 
     method: str = "ss-rl"
     """ss-rl, finetune, multitask (all tasks at once), ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts,
-    ss-rl-coverage (a variant, not the paper's: buffers by PCA k-means coverage)."""
+    ss-rl-coverage (a variant, not the paper's: buffers by PCA k-means coverage), ss-rl-anchored (a variant, not the
+    paper's: SS-RL plus EWC's penalty on the trunk)."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000

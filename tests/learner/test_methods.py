@@ -99,16 +99,28 @@ def test_packnet_curve_of_an_old_head_is_flat_while_the_next_task_trains(bags, t
     assert len(head0) >= 3 and len(set(head0)) == 1, head0
 
 
+def _trunk_moved(bags, run_dir, method: str) -> tuple[float, dict]:
+    """Squared distance the trunk moved over task 1, and the run's last checkpoint."""
+    cfg = _cfg(method, steps=200, eval_interval=200)
+    cfg = dataclasses.replace(cfg, baselines=dataclasses.replace(cfg.baselines, ewc_samples=128))
+    ContinualLearner(bags, run_dir, cfg, progress=False).run()
+    a = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(run_dir / "checkpoints" / "task0-phase3.pt")["policy"])
+    last = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
+    b = MultiHeadPolicy.from_checkpoint_state(last["policy"])
+    return sum(float(((p - q) ** 2).sum().detach()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters())), last
+
+
 def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):
-    moved = {}
-    for method in ("ewc", "finetune"):
-        cfg = _cfg(method, steps=200, eval_interval=200)
-        cfg = dataclasses.replace(cfg, baselines=dataclasses.replace(cfg.baselines, ewc_samples=128))
-        ContinualLearner(bags, tmp_path / method, cfg, progress=False).run()
-        a = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "task0-phase3.pt")["policy"])
-        b = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(tmp_path / method / "checkpoints" / "latest.pt")["policy"])
-        moved[method] = sum(float(((p - q) ** 2).sum().detach()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters()))
+    moved = {method: _trunk_moved(bags, tmp_path / method, method)[0] for method in ("ewc", "finetune")}
     assert moved["ewc"] < 0.5 * moved["finetune"], moved
+
+
+def test_anchored_variant_replays_ss_rl_buffers_and_holds_the_trunk_closer(bags, tmp_path):
+    """ss-rl-anchored keeps SS-RL's buffer of task 0 and adds EWC's penalty: its trunk moves less than SS-RL's."""
+    (plain, plain_ck), (anchored, anchored_ck) = (_trunk_moved(bags, tmp_path / m, m) for m in ("ss-rl", "ss-rl-anchored"))
+    assert anchored < 0.5 * plain, (anchored, plain)
+    assert torch.equal(anchored_ck["buffers"]["0"]["obs"], plain_ck["buffers"]["0"]["obs"]), "same selection as SS-RL"
+    assert set(anchored_ck["method_state"]) >= {"fisher", "anchor", "mbts"}, "the checkpoint keeps the anchor for resuming"
 
 
 @pytest.mark.parametrize("method", ["dgr", "t-dgr", "cril"])
