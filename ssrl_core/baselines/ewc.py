@@ -4,8 +4,8 @@ After each task, the diagonal Fisher of π's shared parameters is estimated from
 per-sample gradients of the behaviour-cloning log-likelihood (Gaussian, unit variance)
 on the task's states; Fishers add up over tasks. Later tasks minimise
 ``L + λ/2 Σ F (θ - θ*)²`` with θ* the parameters after the previous task. Heads are not
-penalised: each task owns its own. :class:`TrunkAnchor` holds that memory, so the variant
-``ss-rl-anchored`` adds the same penalty to SS-RL's Eq. (13).
+penalised: each task owns its own. :class:`TrunkAnchor` holds that memory and :class:`AnchoredTrunk`
+adds it to a method, so the variant ``ss-rl-anchored`` adds the same penalty to SS-RL's Eq. (13).
 """
 
 from __future__ import annotations
@@ -58,23 +58,31 @@ class TrunkAnchor:
         self.anchor = {k: v.to(device) for k, v in state["anchor"].items()}
 
 
-class EWC(ContinualMethod):
-    """Elastic weight consolidation on the trunk π_s."""
-
-    name = "ewc"
+class AnchoredTrunk:
+    """Mixin: EWC's penalty on the trunk over another method's hooks (λ and samples from ``cfg.baselines``)."""
 
     def __init__(self, cfg: Any):
-        super().__init__(cfg)
+        super().__init__(cfg)  # type: ignore[call-arg]
         self.trunk_anchor = TrunkAnchor()
 
     def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
-        return self.trunk_anchor.penalised(policy, new_loss, self.cfg.baselines.ewc_lambda)
+        loss = super().extra_loss(policy, ctx, new_loss)  # type: ignore[misc]
+        return self.trunk_anchor.penalised(policy, loss, self.cfg.baselines.ewc_lambda)  # type: ignore[attr-defined]
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
-        return ctx.trajectories, [], {"fisher_mean": self.trunk_anchor.consolidate(policy, ctx, self.cfg.baselines.ewc_samples)}
+        pool, chosen, stats = super().build_memory(policy, ctx)  # type: ignore[misc]
+        fisher = self.trunk_anchor.consolidate(policy, ctx, self.cfg.baselines.ewc_samples)  # type: ignore[attr-defined]
+        return pool, chosen, {**stats, "fisher_mean": fisher}
 
     def state(self) -> dict[str, Any]:
-        return self.trunk_anchor.state()
+        return {**super().state(), **self.trunk_anchor.state()}  # type: ignore[misc]
 
     def load_state(self, state: dict[str, Any]) -> None:
-        self.trunk_anchor.load_state(state, self.device)
+        super().load_state(state)  # type: ignore[misc]
+        self.trunk_anchor.load_state(state, self.device)  # type: ignore[attr-defined]
+
+
+class EWC(AnchoredTrunk, ContinualMethod):
+    """Elastic weight consolidation on the trunk π_s."""
+
+    name = "ewc"

@@ -18,10 +18,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import torch
-
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
-from ssrl_core.baselines.ewc import TrunkAnchor
+from ssrl_core.baselines.ewc import AnchoredTrunk
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, pca_select, random_select, top_return
 from ssrl_core.stitching import MBTSModels, stitch, train_mbts
@@ -86,28 +84,10 @@ class SSRLCoverage(Rehearsal):
         return coverage_select(pool, c.buffer_size, c.pca_steps, c.pca_components, ctx.seed)
 
 
-class SSRLAnchored(SSRL):
+class SSRLAnchored(AnchoredTrunk, SSRL):
     """Variant (not the paper's): SS-RL, plus EWC's Fisher penalty on the trunk (same λ and samples as ``ewc``)."""
 
     name = "ss-rl-anchored"
-
-    def __init__(self, cfg: Any):
-        super().__init__(cfg)
-        self.trunk_anchor = TrunkAnchor()
-
-    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
-        return self.trunk_anchor.penalised(policy, new_loss, self.cfg.baselines.ewc_lambda)
-
-    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
-        pool, chosen, stats = super().build_memory(policy, ctx)
-        return pool, chosen, {**stats, "fisher_mean": self.trunk_anchor.consolidate(policy, ctx, self.cfg.baselines.ewc_samples)}
-
-    def state(self) -> dict[str, Any]:
-        return {**super().state(), **self.trunk_anchor.state()}
-
-    def load_state(self, state: dict[str, Any]) -> None:
-        super().load_state(state)
-        self.trunk_anchor.load_state(state, self.device)
 
 
 class SSRLNoPCA(Rehearsal):
