@@ -21,7 +21,7 @@ from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
            "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored")
-"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and one variant (``ssrl_core.baselines``)."""
+"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and two variants (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = {"cheetah-vel": 30_000, "walker-dir": 30_000, "ant-dir": 60_000}
