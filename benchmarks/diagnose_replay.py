@@ -155,8 +155,11 @@ def main() -> None:
             head = policy.numpy_head(j)
             norm = policy.normalizers[j]
 
-            def mse(states: np.ndarray, act=head) -> float:
-                return float(np.mean((act(states) - teacher.act_raw(states)) ** 2))
+            def mse(states: np.ndarray, act=head, targets: np.ndarray | None = None) -> float:
+                """Head ``act`` against μ_j on ``states`` (``targets``: μ_j's actions there, when known)."""
+                return float(np.mean((act(states) - (teacher.act_raw(states) if targets is None else targets)) ** 2))
+
+            on_data = teacher.act_raw(data[j].obs)  # μ_j on D_j, shared by the final π and every task-end checkpoint
 
             if teacher.info["key"] not in teacher_rollouts:
                 teacher_rollouts[teacher.info["key"]] = rollout(teacher.act_raw, seq[j], cfg)
@@ -167,9 +170,9 @@ def main() -> None:
                         "teacher_return": t_ret, "teacher_steps": t_steps, "teacher_falls": t_falls,
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
-                        "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse(data[j].obs),
+                        "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse(data[j].obs, targets=on_data),
                         "mse_teacher_path": mse(teacher_path), "mse_own_path": mse(own_path),
-                        "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j)) for k, pi in task_ends.items()
+                        "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j), on_data) for k, pi in task_ends.items()
                                              if k >= j and j in pi.tasks},
                         "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),
                         "buffer_states": 0 if buf_obs is None else len(buf_obs)})
