@@ -58,31 +58,31 @@ class TrunkAnchor:
         self.anchor = {k: v.to(device) for k, v in state["anchor"].items()}
 
 
-class AnchoredTrunk:
-    """Mixin: EWC's penalty on the trunk over another method's hooks (λ and samples from ``cfg.baselines``)."""
+class AnchoredTrunk(ContinualMethod):
+    """EWC's penalty on the trunk over the hooks of the next class in the MRO (λ and samples from ``cfg.baselines``).
+
+    On its own it is EWC over Finetune's hooks; ``ss-rl-anchored`` puts it before SS-RL."""
 
     def __init__(self, cfg: Any):
-        super().__init__(cfg)  # type: ignore[call-arg]
+        super().__init__(cfg)
         self.trunk_anchor = TrunkAnchor()
 
     def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
-        loss = super().extra_loss(policy, ctx, new_loss)  # type: ignore[misc]
-        return self.trunk_anchor.penalised(policy, loss, self.cfg.baselines.ewc_lambda)  # type: ignore[attr-defined]
+        return self.trunk_anchor.penalised(policy, super().extra_loss(policy, ctx, new_loss), self.cfg.baselines.ewc_lambda)
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
-        pool, chosen, stats = super().build_memory(policy, ctx)  # type: ignore[misc]
-        fisher = self.trunk_anchor.consolidate(policy, ctx, self.cfg.baselines.ewc_samples)  # type: ignore[attr-defined]
-        return pool, chosen, {**stats, "fisher_mean": fisher}
+        pool, chosen, stats = super().build_memory(policy, ctx)
+        return pool, chosen, {**stats, "fisher_mean": self.trunk_anchor.consolidate(policy, ctx, self.cfg.baselines.ewc_samples)}
 
     def state(self) -> dict[str, Any]:
-        return {**super().state(), **self.trunk_anchor.state()}  # type: ignore[misc]
+        return {**super().state(), **self.trunk_anchor.state()}
 
     def load_state(self, state: dict[str, Any]) -> None:
-        super().load_state(state)  # type: ignore[misc]
-        self.trunk_anchor.load_state(state, self.device)  # type: ignore[attr-defined]
+        super().load_state(state)
+        self.trunk_anchor.load_state(state, self.device)
 
 
-class EWC(AnchoredTrunk, ContinualMethod):
+class EWC(AnchoredTrunk):
     """Elastic weight consolidation on the trunk π_s."""
 
     name = "ewc"
