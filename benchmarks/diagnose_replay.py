@@ -13,6 +13,9 @@ and reports per old task j (j < last task):
   earned, and where a head that leaves μ_j's path ends up;
 * ``mse_data_by_task``: head j's error on D_j at the end of task j, j + 1, ... (the run's
   ``task<k>-phase3.pt`` checkpoints): when the off-buffer error grows;
+* ``trunk_drift``, ``head_drift``: how far the shared trunk and head j have moved from the end of task j
+  to the end, ||θ − θ_j|| / ||θ_j|| over their weights and biases (``task<j>-phase3.pt``): whether the
+  trunk or the head carries the change;
 * ``zero_action``, ``uniform_random``: the floors of task j over the same evaluation episodes
   (:func:`ssrl_core.evaluate.task_floors`), beside the head's final return;
 * ``falls``, ``mean_steps``: head j rolled out again over the learner's evaluation episodes
@@ -38,7 +41,7 @@ from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records, task_floors
-from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.policy import MultiHeadPolicy, relative_drift
 from ssrl_core.teachers import load_or_train
 
 
@@ -87,8 +90,8 @@ def render(out: list[dict], rows: list[str]) -> str:
     1 per step on ant-dir, its survival reward): below it, a head loses return while upright."""
     md = ["| row | seed | old task | final return | replayed return | falls (head, μ_j) | mean steps (head, μ_j) | return per step (head, μ_j) | *zero action* | "
           "*uniform random* | MSE on B_j | MSE on D_j | MSE on D_j after task j, j+1, … | MSE on μ_j's path | MSE on own path | "
-          "D_j → B_j distance | buffer states |\n",
-          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|\n"]
+          "D_j → B_j distance | buffer states | trunk, head j moved since task j |\n",
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|\n"]
     md += [f"| {r['label']} | {r['seed']} | {r['task']} | {r['final_return']:.1f} | {r['replayed_return']:.1f} | "
            f"{r['falls']}, {r['teacher_falls']} of {r['episodes']} | {r['mean_steps']:.0f}, {r['teacher_steps']:.0f} | "
            f"{r['replayed_return'] / r['mean_steps']:.2f}, {r['teacher_return'] / r['teacher_steps']:.2f} | "
@@ -96,7 +99,8 @@ def render(out: list[dict], rows: list[str]) -> str:
            f"*{r['uniform_random']:.1f}* | {_num(r['mse_buffer'], 4)} | {r['mse_data']:.4f} | "
            f"{', '.join(f'{v:.3f}' for _, v in sorted((r.get('mse_data_by_task') or {}).items())) or '–'} | "
            f"{_num(r.get('mse_teacher_path'), 4)} | {_num(r.get('mse_own_path'), 4)} | "
-           f"{_num(r['coverage'], 2)} | {r['buffer_states']} |\n" for r in out]
+           f"{_num(r['coverage'], 2)} | {r['buffer_states']} | "
+           f"{_num(r.get('trunk_drift'), 3)}, {_num(r.get('head_drift'), 3)} |\n" for r in out]
     summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean MSE on μ_j's path | mean MSE on own path | "
                "mean D_j → B_j distance | old heads' falls | μ_j's falls | "
                "return per step (heads, μ_j) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
@@ -159,6 +163,7 @@ def main() -> None:
                 """Head ``act`` against μ_j on ``states`` (``targets``: μ_j's actions there, when known)."""
                 return float(np.mean((act(states) - (teacher.act_raw(states) if targets is None else targets)) ** 2))
 
+            before = task_ends.get(j)
             on_data = teacher.act_raw(data[j].obs)  # μ_j on D_j, shared by the final π and every task-end checkpoint
 
             if teacher.info["key"] not in teacher_rollouts:
@@ -174,6 +179,8 @@ def main() -> None:
                         "mse_teacher_path": mse(teacher_path), "mse_own_path": mse(own_path),
                         "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j), on_data) for k, pi in task_ends.items()
                                              if k >= j and j in pi.tasks},
+                        "trunk_drift": None if before is None else relative_drift(before.trunk, policy.trunk),
+                        "head_drift": None if before is None else relative_drift(before.head(j), policy.head(j)),
                         "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),
                         "buffer_states": 0 if buf_obs is None else len(buf_obs)})
         print(rec["label"], cfg.seed, "done")

@@ -35,7 +35,7 @@ from ssrl_core.device import describe, generator, resolve_device, tensor
 from ssrl_core.evaluate import episode_returns, task_floors
 from ssrl_core.metrics import matrix_markdown, per_bwt, plot_curves
 from ssrl_core.networks import Normalizer, set_seed
-from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.policy import MultiHeadPolicy, relative_drift
 from ssrl_core.selection import split_trajectories
 from ssrl_core.td3bc import TD3BC
 from ssrl_core.teachers import Teacher, load_or_train
@@ -417,10 +417,7 @@ class ContinualLearner:
                 obs, targets = state.buffers[j]
                 point[f"buffer_mse_{j}"] = float(np.mean((act(obs) - targets) ** 2))
         if start is not None:
-            with torch.no_grad():
-                now = torch.cat([p.flatten() for p in policy.trunk.parameters()])
-                before = torch.cat([p.flatten() for p in start.trunk.parameters()])
-                point["trunk_drift"] = float((now - before).norm() / before.norm())
+            point["trunk_drift"] = relative_drift(start.trunk, policy.trunk)
         state.diagnostics.append(point)
         self.on_event("curve", {"step": global_step, "tasks": upto + 1})
         self._last_curve = ", ".join(f"{self.sequence[j].name} {state.curves[self.sequence[j].name][-1][1]:.0f}"

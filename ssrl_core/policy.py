@@ -104,3 +104,11 @@ class MultiHeadPolicy(nn.Module):
         policy.load_state_dict(state["weights"])
         policy.trunk_owner = dict(state.get("trunk_owner", {}))
         return policy
+
+
+def relative_drift(before: nn.Module, after: nn.Module) -> float:
+    """How far a module (the trunk π_s, or one head) has moved: ||θ_after − θ_before|| / ||θ_before||."""
+    with torch.no_grad():
+        b = torch.cat([p.flatten() for p in before.parameters()])
+        a = torch.cat([p.flatten() for p in after.parameters()])
+        return float((a - b).norm() / b.norm())

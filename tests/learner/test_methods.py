@@ -13,7 +13,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig, METHODS
 from ssrl_core.continual import ContinualLearner
 from ssrl_core.networks import Normalizer
-from ssrl_core.policy import FREE, MultiHeadPolicy
+from ssrl_core.policy import FREE, MultiHeadPolicy, relative_drift
 from tests.learner.synthetic import write_task_folder
 
 
@@ -100,14 +100,27 @@ def test_packnet_curve_of_an_old_head_is_flat_while_the_next_task_trains(bags, t
 
 
 def _trunk_moved(bags, run_dir, method: str) -> tuple[float, dict]:
-    """Squared distance the trunk moved over task 1, and the run's last checkpoint."""
+    """How far the trunk moved over task 1, squared (relative to its weights after task 0), and the run's last checkpoint."""
     cfg = _cfg(method, steps=200, eval_interval=200)
     cfg = dataclasses.replace(cfg, baselines=dataclasses.replace(cfg.baselines, ewc_samples=128))
     ContinualLearner(bags, run_dir, cfg, progress=False).run()
     a = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(run_dir / "checkpoints" / "task0-phase3.pt")["policy"])
     last = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
     b = MultiHeadPolicy.from_checkpoint_state(last["policy"])
-    return sum(float(((p - q) ** 2).sum().detach()) for p, q in zip(a.trunk.parameters(), b.trunk.parameters())), last
+    return relative_drift(a.trunk, b.trunk) ** 2, last
+
+
+def test_relative_drift_is_the_distance_over_the_norm_before():
+    before = torch.nn.Linear(3, 2)
+    with torch.no_grad():
+        before.weight.fill_(1.0)
+        before.bias.fill_(0.0)
+    after = torch.nn.Linear(3, 2)
+    with torch.no_grad():
+        after.weight.copy_(before.weight)
+        after.bias.copy_(torch.tensor([3.0, 4.0]))
+    assert relative_drift(before, after) == pytest.approx(5.0 / 6.0 ** 0.5)
+    assert relative_drift(before, before) == 0.0
 
 
 def test_ewc_holds_the_trunk_closer_than_finetune(bags, tmp_path):
