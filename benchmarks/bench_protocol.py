@@ -1,12 +1,13 @@
 """The bench protocol's teachers against their floors, per task: is there anything to distil?
 
-    .venv/bin/python benchmarks/bench_protocol.py --bags bags/cheetah-vel/mr [--seed 0] [--points 10000,20000,30000]
+    .venv/bin/python benchmarks/bench_protocol.py --bags bags/cheetah-vel/mr [--seed 0] [--points 10000,20000,30000] [--alpha 2.5]
 
 For every task of the folder: the returns of zero actions, uniform-random actions, the
 data's mean and best episode, and the shared teacher μ_i (TD3+BC, bench settings) after
 each number of updates in ``--points`` (evaluation episodes and reset seeds of the learner).
 The teacher trained to the last point is written to the shared teacher cache, so a table
 run afterwards with that budget reuses it. Writes Markdown and JSON next to ``--out``.
+``--alpha 0`` probes behaviour cloning (TD3+BC's α = 0) instead; its files are named ``-alpha0``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ssrl_core.config import TD3BCConfig
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -26,11 +29,15 @@ def main() -> None:
     parser.add_argument("--points", default="10000,20000,30000", help="teacher updates at which it is evaluated")
     parser.add_argument("--cache", default="runs/cache/teachers", help="shared teacher cache (ssrl table's)")
     parser.add_argument("--out", default="benchmarks/results", help="folder of the Markdown and JSON")
+    parser.add_argument("--alpha", type=float, default=TD3BCConfig.alpha,
+                        help=f"TD3+BC's α; 0 is behaviour cloning (default: {TD3BCConfig.alpha})")
     parser.add_argument("--tasks", default="", help="comma-separated task indices to train (default: all); others come from the JSON")
     args = parser.parse_args()
     import torch
 
     from ssrl_core.bag import load_task_folder
+    from dataclasses import replace
+
     from ssrl_core.config import LearnConfig
     from ssrl_core.evaluate import episode_returns
     from ssrl_core.networks import Normalizer
@@ -39,11 +46,13 @@ def main() -> None:
 
     torch.set_num_threads(1)
     points = [int(p) for p in args.points.split(",")]
-    cfg = LearnConfig.for_scale("bench", teacher_steps=points[-1], seed=args.seed)
+    cfg = LearnConfig.for_scale("bench", teacher_steps=points[-1], seed=args.seed,
+                                teacher=replace(TD3BCConfig(), alpha=args.alpha))
     seq, data = load_task_folder(args.bags)
     floor = task_floors(args.bags, args.seed, cfg.eval_episodes, cfg.max_episode_steps)
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
-    name = f"protocol-{family}-{quality}-seed{args.seed}"
+    alpha = "" if args.alpha == TD3BCConfig.alpha else f"-alpha{args.alpha:g}"
+    name = f"protocol-{family}-{quality}{alpha}-seed{args.seed}"
     out = Path(args.out)
     earlier = {}  # rows of an earlier run with the same teacher (by cache key) keep their learning curve
     if (out / f"{name}.json").exists():

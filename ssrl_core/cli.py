@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 import sys
 from pathlib import Path
 
@@ -42,6 +43,12 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def row_labels(text: str) -> list[str]:
+    """``--rows``: labels separated by ``|`` or by a comma with no space after it, so a label's own ", " stays
+    (``SS-RL,Finetune``; ``SS-RL, buffer 200|SS-RL, buffer 300``)."""
+    return [r.strip() for r in re.split(r"\||,(?!\s)", text) if r.strip()]
+
+
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
@@ -52,7 +59,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     tables = args.table.split(",")
     grids = {t: grid(t, args.bags, args.scale, seeds, **overrides) for t in tables}
     if args.rows:
-        wanted = [r.strip() for r in args.rows.split(",")]
+        wanted = row_labels(args.rows)
         known = {trial.label for trials in grids.values() for trial in trials}
         if set(wanted) - known:
             raise ValueError(f"unknown rows {sorted(set(wanted) - known)}; the tables have {sorted(known)}")
@@ -215,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset of every trial (default: bench)")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
-    p.add_argument("--rows", default="", help="comma-separated row labels to run (default: every row), e.g. 'SS-RL,Finetune'")
+    p.add_argument("--rows", default="", help="row labels to run, separated by ',' or '|' (a label's own ', ' is kept; default: every row), e.g. "
+                   "'SS-RL,Finetune' or 'SS-RL, buffer 200|SS-RL, buffer 300'")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--device", default="auto", help=f"where each trial computes: {DEVICE_HELP}; a GPU trial asks Ray "

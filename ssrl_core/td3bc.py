@@ -42,12 +42,20 @@ class TD3BC(nn.Module):
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.steps = 0
-        zero = torch.zeros((), device=device)
-        self._last = (zero, zero, zero)
+        self._zero = torch.zeros((), device=device)
+        self._last = (self._zero, self._zero, self._zero)
 
     def update(self, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, next_obs: torch.Tensor,
                done: torch.Tensor) -> TD3BCLosses:
         """One gradient step on a batch (rew and done of shape [B])."""
+        cfg = self.cfg
+        if cfg.alpha == 0:  # behaviour cloning: the critics would not reach the actor
+            return self._bc_update(obs, act)
+        return self._td3bc_update(obs, act, rew, next_obs, done)
+
+    def _td3bc_update(self, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, next_obs: torch.Tensor,
+                      done: torch.Tensor) -> TD3BCLosses:
+        """Critic step, and every ``policy_freq`` calls the actor step of ``-λ·Q + BC``."""
         cfg = self.cfg
         with torch.no_grad():
             noise = (torch.randn_like(act) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
@@ -75,6 +83,18 @@ class TD3BC(nn.Module):
             soft_update(self.critic_target, self.critic, cfg.tau)
             self._last = (actor_loss.detach(), bc.detach(), q_pi.mean().detach())
         return TD3BCLosses(critic_loss.detach(), *self._last)
+
+    def _bc_update(self, obs: torch.Tensor, act: torch.Tensor) -> TD3BCLosses:
+        """The update at α = 0: the actor step of :meth:`update` (every ``policy_freq`` calls) without the critics."""
+        self.steps += 1
+        if self.steps % self.cfg.policy_freq == 0:
+            bc = ((self.actor(obs) - act) ** 2).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            bc.backward()
+            self.actor_opt.step()
+            soft_update(self.actor_target, self.actor, self.cfg.tau)
+            self._last = (bc.detach(), bc.detach(), self._zero)
+        return TD3BCLosses(self._zero, *self._last)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:

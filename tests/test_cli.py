@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ssrl_core.cli import main
+from ssrl_core.cli import main, row_labels
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
 from tests.learner.synthetic import write_task_folder
@@ -39,6 +39,16 @@ def test_table_rows_must_exist(tmp_path, capsys):
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
     assert main(["table", "--table", "ablations", "--bags", str(bags), "--scale", "smoke", "--rows", "SS-RL,Nope"]) == 2
     assert "unknown rows ['Nope']" in capsys.readouterr().err
+
+
+def test_row_labels_keep_their_own_comma(tmp_path, capsys):
+    assert row_labels("SS-RL,Finetune") == ["SS-RL", "Finetune"]
+    assert row_labels("SS-RL, buffer 200|SS-RL, buffer 300") == ["SS-RL, buffer 200", "SS-RL, buffer 300"]
+    assert row_labels("SS-RL, buffer 50,Finetune") == ["SS-RL, buffer 50", "Finetune"]
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
+    assert main(["table", "--table", "buffer", "--bags", str(bags), "--scale", "smoke", "--existing",
+                 "--results", str(tmp_path / "none"), "--rows", "SS-RL, buffer 200"]) == 2
+    assert "no result file of these trials" in capsys.readouterr().err  # the label was known
 
 
 def test_every_help_shows_the_true_defaults(capsys):

@@ -73,3 +73,23 @@ def test_fit_save_load_same_outputs(kind):
                                        model(torch.from_numpy(norm(x.numpy())), head).detach().numpy(), atol=1e-5)
         with pytest.raises(ValueError, match="no head for task 1"):
             model.head(1)
+
+
+def test_alpha_zero_is_the_full_update_without_critics():
+    """α = 0 (behaviour cloning): the fast path leaves the actor exactly where the full update with λ = 0 does."""
+    torch.manual_seed(2)
+    obs, act = torch.randn(512, 5), torch.rand(512, 3) * 2 - 1
+    cfg = TD3BCConfig(hidden=(32, 32), alpha=0.0)
+    torch.manual_seed(3)
+    fast = TD3BC(5, 3, cfg)
+    torch.manual_seed(3)
+    full = TD3BC(5, 3, cfg)
+    critic_before = [p.clone() for p in fast.critic.parameters()]
+    for step in range(40):
+        i = torch.arange(step * 12, step * 12 + 64) % 512
+        losses = fast.update(obs[i], act[i], torch.ones(64), obs[i], torch.zeros(64))
+        full._td3bc_update(obs[i], act[i], torch.ones(64), obs[i], torch.zeros(64))
+    for a, b in zip(fast.actor.parameters(), full.actor.parameters()):
+        assert torch.equal(a, b)
+    assert all(torch.equal(a, b) for a, b in zip(critic_before, fast.critic.parameters())), "critics untouched"
+    assert fast.steps == full.steps == 40 and float(losses.bc) > 0 and float(losses.critic) == 0
