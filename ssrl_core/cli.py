@@ -56,6 +56,14 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = {"steps": args.steps} if args.steps else {}
+    if args.teacher_alpha is not None:  # other teachers: their trials have other keys, their tables another name
+        from dataclasses import replace
+
+        from ssrl_core.bag import folder_family
+        from ssrl_core.config import LearnConfig
+
+        teacher = LearnConfig.for_scale(args.scale, folder_family(args.bags)).teacher
+        overrides["teacher"] = replace(teacher, alpha=args.teacher_alpha)
     tables = args.table.split(",")
     grids = {t: grid(t, args.bags, args.scale, seeds, **overrides) for t in tables}
     if args.rows:
@@ -87,7 +95,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
-        suffix = f"-steps{args.steps}" if args.steps else ""
+        suffix = (f"-steps{args.steps}" if args.steps else "") + (
+            f"-alpha{args.teacher_alpha:g}" if args.teacher_alpha is not None else "")
         path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows)
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
@@ -222,6 +231,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset of every trial (default: bench)")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
+    p.add_argument("--teacher-alpha", type=float, default=None,
+                   help="TD3+BC's α of every teacher; 0 is behaviour cloning; the table is named -alpha<A> "
+                        "(default: the scale's, 2.5)")
     p.add_argument("--rows", default="", help="row labels to run, separated by ',' or '|' (a label's own ', ' is kept; default: every row), e.g. "
                    "'SS-RL,Finetune' or 'SS-RL, buffer 200|SS-RL, buffer 300'")
     p.add_argument("--address", default="", help="Ray cluster address (default: a local Ray instance)")

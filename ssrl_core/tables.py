@@ -398,6 +398,11 @@ def _mean_std(values: list[float | None]) -> str:
     return f"{np.mean(vals):.1f} ± {np.std(vals, ddof=1):.1f}" if len(vals) > 1 else f"{vals[0]:.1f}"
 
 
+def _teachers(teacher: dict[str, Any]) -> str:
+    """The teachers' kind in a table's caption: TD3+BC at its α, or behaviour cloning (α = 0)."""
+    return "Behaviour-cloning (TD3+BC's α = 0)" if teacher["alpha"] == 0 else f"TD3+BC (α = {teacher['alpha']:g})"
+
+
 def _buffers(trials: list[Trial]) -> str:
     """The buffer of a table's trials: one size, or each row's (Table IV) in segments of ``segment_length`` steps."""
     sizes = {t.label: t.config["buffer_size"] for t in trials}
@@ -436,7 +441,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     c = trials[0].config
     where = f"{Path(trials[0].bags).parent.name}/{Path(trials[0].bags).name}"
     md = [f"# {TABLES[table]['title']}: {family} {quality.upper()} ({where})\n\n",
-          f"Teacher updates {c['teacher_steps']} ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
+          f"{_teachers(c['teacher'])} teachers, {c['teacher_steps']} updates ({c['schedule']}), π updates {c['steps']} per task, batch {c['batch_size']}, "
           f"buffer {_buffers(trials)}, {c['eval_episodes']} evaluation episodes; seeds {seeds}; mean ± std (sample) "
           f"over seeds. *Resolved*: rows whose PER this row exceeds by more than twice the standard error of the "
           f"difference (Welch's t > 2); for BWT, rows it forgets less than by the same test; only rows of at least "

@@ -51,6 +51,20 @@ def test_row_labels_keep_their_own_comma(tmp_path, capsys):
     assert "no result file of these trials" in capsys.readouterr().err  # the label was known
 
 
+def test_teacher_alpha_reaches_every_trial_and_keeps_the_scale_teacher(tmp_path, monkeypatch, capsys):
+    import ssrl_core.tables
+
+    seen = []
+    monkeypatch.setattr(ssrl_core.tables, "existing_results", lambda trials, _d: (seen.extend(trials), ([], []))[1])
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
+    base = ["table", "--table", "methods", "--bags", str(bags), "--scale", "smoke", "--existing", "--rows", "SS-RL"]
+    assert main(base) == 2 and main(base + ["--teacher-alpha", "0"]) == 2
+    default, bc = seen
+    assert default.config["teacher"]["alpha"] == 2.5 and bc.config["teacher"]["alpha"] == 0.0
+    assert bc.config["teacher"]["hidden"] == default.config["teacher"]["hidden"] == [64, 64]
+    assert bc.key != default.key, "other teachers, other trials"
+
+
 def test_every_help_shows_the_true_defaults(capsys):
     import pytest
 

@@ -47,6 +47,7 @@ def test_tiny_grid_on_local_ray(tmp_path, monkeypatch):
     assert len(floor_rows["zero action"]) == 2 and floor_rows["data, mean episode"] == [30.0]  # reward 1 per step
     md = write_table("ablations", trials, results, tmp_path / "tables", "t3", floor_rows)
     text = md.read_text()
+    assert "TD3+BC (α = 2.5) teachers, 120 updates" in text
     assert "*zero action*" in text and "*teachers μ_i on their own tasks (ceiling)*" in text
     for label, _, _ in TABLES["ablations"]["rows"]:
         assert f"| {label} |" in text
