@@ -55,7 +55,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     from ssrl_core.tables import existing_results, floors, grid, run_grid, trial_summary, write_table
 
     seeds = [int(x) for x in args.seeds.split(",")]
-    overrides = {"steps": args.steps} if args.steps else {}
+    overrides = ({"steps": args.steps} if args.steps else {}) | (
+        {"teacher_steps": args.teacher_steps} if args.teacher_steps else {})
     if args.teacher_alpha is not None:  # other teachers: their trials have other keys, their tables another name
         from dataclasses import replace
 
@@ -96,7 +97,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
         suffix = (f"-steps{args.steps}" if args.steps else "") + (
-            f"-alpha{args.teacher_alpha:g}" if args.teacher_alpha is not None else "")
+            f"-alpha{args.teacher_alpha:g}" if args.teacher_alpha is not None else "") + (
+            f"-teachers{args.teacher_steps}" if args.teacher_steps else "")
         path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows)
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
@@ -231,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset of every trial (default: bench)")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")
     p.add_argument("--steps", type=int, default=0, help="phase-1 updates per task (0: the scale's)")
+    p.add_argument("--teacher-steps", type=int, default=0,
+                   help="updates of every teacher; the table is named -teachers<N> (0: the scale's, per family)")
     p.add_argument("--teacher-alpha", type=float, default=None,
                    help="TD3+BC's α of every teacher; 0 is behaviour cloning; the table is named -alpha<A> "
                         "(default: the scale's, 2.5)")

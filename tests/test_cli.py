@@ -58,9 +58,10 @@ def test_teacher_alpha_reaches_every_trial_and_keeps_the_scale_teacher(tmp_path,
     monkeypatch.setattr(ssrl_core.tables, "existing_results", lambda trials, _d: (seen.extend(trials), ([], []))[1])
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=1, episodes=1, length=10)
     base = ["table", "--table", "methods", "--bags", str(bags), "--scale", "smoke", "--existing", "--rows", "SS-RL"]
-    assert main(base) == 2 and main(base + ["--teacher-alpha", "0"]) == 2
+    assert main(base) == 2 and main(base + ["--teacher-alpha", "0", "--teacher-steps", "77"]) == 2
     default, bc = seen
     assert default.config["teacher"]["alpha"] == 2.5 and bc.config["teacher"]["alpha"] == 0.0
+    assert (default.config["teacher_steps"], bc.config["teacher_steps"]) == (120, 77)
     assert bc.config["teacher"]["hidden"] == default.config["teacher"]["hidden"] == [64, 64]
     assert bc.key != default.key, "other teachers, other trials"
 
