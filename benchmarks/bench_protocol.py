@@ -36,8 +36,6 @@ def main() -> None:
     import torch
 
     from ssrl_core.bag import load_task_folder
-    from dataclasses import replace
-
     from ssrl_core.config import LearnConfig
     from ssrl_core.evaluate import episode_returns
     from ssrl_core.networks import Normalizer
@@ -47,7 +45,7 @@ def main() -> None:
     torch.set_num_threads(1)
     points = [int(p) for p in args.points.split(",")]
     cfg = LearnConfig.for_scale("bench", teacher_steps=points[-1], seed=args.seed,
-                                teacher=replace(TD3BCConfig(), alpha=args.alpha))
+                                teacher=TD3BCConfig(alpha=args.alpha))
     seq, data = load_task_folder(args.bags)
     floor = task_floors(args.bags, args.seed, cfg.eval_episodes, cfg.max_episode_steps)
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name

@@ -48,8 +48,7 @@ class TD3BC(nn.Module):
     def update(self, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, next_obs: torch.Tensor,
                done: torch.Tensor) -> TD3BCLosses:
         """One gradient step on a batch (rew and done of shape [B])."""
-        cfg = self.cfg
-        if cfg.alpha == 0:  # behaviour cloning: the critics would not reach the actor
+        if self.cfg.alpha == 0:  # behaviour cloning: the critics would not reach the actor
             return self._bc_update(obs, act)
         return self._td3bc_update(obs, act, rew, next_obs, done)
 
