@@ -5,9 +5,11 @@ from __future__ import annotations
 import csv
 import json
 import warnings
+from dataclasses import asdict
 
 import pytest
 
+from ssrl_core.config import TD3BCConfig
 from ssrl_core.tables import TABLES, Trial, floors, grid, resolved, run_grid, teacher_sets, trial_summary, write_table
 from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
@@ -107,8 +109,8 @@ def test_trials_take_their_data_from_the_driver_and_a_failing_trial_is_reported(
 
 def _table_trial(tmp_path, label: str, seed: int):
     """A trial with just the config fields a table's header reads (for tables built from hand-made results)."""
-    return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher": {"alpha": 2.5}, "teacher_steps": 1,
-                                                               "schedule": "sequential",
+    return Trial(label, str(tmp_path / "cheetah-vel" / "mr"), {"seed": seed, "teacher": asdict(TD3BCConfig()),
+                                                               "teacher_steps": 1, "schedule": "sequential",
                                                                "steps": 1, "batch_size": 1, "buffer_size": 1,
                                                                "eval_episodes": 1})
 
