@@ -2,9 +2,9 @@
 
 Reads every ``replay-diagnostics-<family>-<quality>*.json`` file that
 ``benchmarks/diagnose_replay.py`` wrote for one set of bags, keeps one record per
-(row, seed, old task j) (merged where two files diagnosed the same trial), and reports per old task j the Spearman rank correlation,
-over all rows and seeds, between each measure and head j's final return (the last row of
-the Eq. 14 matrix). Tasks are kept apart because their returns are on different scales.
+(row, seed, old task j), merged where two files diagnosed the same trial, and reports per
+old task j the Spearman rank correlation, over all rows and seeds, between each measure and
+head j's final return (the last row of the Eq. 14 matrix). Tasks are kept apart because their returns are on different scales.
 Rows that keep no buffer have no ``mse_buffer`` or ``coverage`` and take no part in those.
 
     .venv/bin/python benchmarks/error_vs_return.py --bags cheetah-vel/m --out benchmarks/results
