@@ -37,3 +37,17 @@ def test_records_keep_their_bags_and_merge_a_trial_diagnosed_twice(tmp_path):
     recs = evr.records(tmp_path, "cheetah-vel/m")
     assert set(recs) == {("SS-RL", 0, 0), ("SS-RL, λ_r = 0.3", 0, 0)}
     assert recs[("SS-RL", 0, 0)]["mse_data"] == 0.1 and recs[("SS-RL", 0, 0)]["trunk_drift"] == 1.2
+
+
+def test_floors_count_each_seed_once_and_read_the_data(tmp_path):
+    from ssrl_core.bag import load_task_folder
+    from tests.learner.synthetic import write_task_folder
+
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "m", n_tasks=2, episodes=3, length=20)
+    f = {"zero_action": -5.0, "uniform_random": -9.0}
+    recs = {("SS-RL", 0, 0): _rec("SS-RL", 0, 0, -1.0, teacher_return=10.0, **f),
+            ("EWC", 0, 0): _rec("EWC", 0, 0, -3.0, teacher_return=10.0, **f),
+            ("SS-RL", 1, 0): _rec("SS-RL", 1, 0, -2.0, teacher_return=20.0, **f)}
+    line = evr.floors(recs, bags).splitlines()[2]
+    data_mean = load_task_folder(bags)[1][0].whole_episode_returns().mean()
+    assert line == f"| 0 | -3.0, -2.0, -1.0 | *15.0* | *-5.0* | *-9.0* | *{data_mean:.1f}* |"
