@@ -67,7 +67,7 @@ def table(recs: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def floors(recs: dict, bags: Path) -> str:
+def head_floors(recs: dict, bags: Path) -> str:
     """Per old head: its records' final returns and the floors they count against."""
     _, data = load_task_folder(bags)
     rows = ["| old head | final return (min, mean, max over records) | *teacher μ_j (ceiling)* | *zero action* | "
@@ -100,7 +100,7 @@ def main() -> None:
             f"Spearman ρ per old head over {len(recs)} (row, seed, head) records of {len(labels)} rows "
             f"({', '.join(labels)}); negative: the larger the error, the lower the return.\n\n" + table(recs)
             + "\nThe returns these records end at, against their floors (floors in italics; teacher, zero action and "
-            "uniform random: means over seeds):\n\n" + floors(recs, Path(a.data) / a.bags))
+            "uniform random: means over seeds):\n\n" + head_floors(recs, Path(a.data) / a.bags))
     path = out / f"error-vs-return-{a.bags.replace('/', '-')}.md"
     path.write_text(text)
     print(text)

@@ -48,6 +48,6 @@ def test_floors_count_each_seed_once_and_read_the_data(tmp_path):
     recs = {("SS-RL", 0, 0): _rec("SS-RL", 0, 0, -1.0, teacher_return=10.0, **f),
             ("EWC", 0, 0): _rec("EWC", 0, 0, -3.0, teacher_return=10.0, **f),
             ("SS-RL", 1, 0): _rec("SS-RL", 1, 0, -2.0, teacher_return=20.0, **f)}
-    line = evr.floors(recs, bags).splitlines()[2]
+    line = evr.head_floors(recs, bags).splitlines()[2]
     data_mean = load_task_folder(bags)[1][0].whole_episode_returns().mean()
     assert line == f"| 0 | -3.0, -2.0, -1.0 | *15.0* | *-5.0* | *-9.0* | *{data_mean:.1f}* |"
