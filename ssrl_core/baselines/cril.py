@@ -36,6 +36,19 @@ class Dynamics(nn.Module):
         return ((self(s, a) - s2) ** 2).sum(-1).mean()
 
 
+def start_and_transition_rows(ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
+    """Indices of the trajectories' first states in ``ctx.obs``, and the (s, a, s') rows of :meth:`Dynamics.loss`
+    (normalised states; every transition that has its successor inside its trajectory)."""
+    lengths = [len(t) for t in ctx.trajectories]
+    dev = ctx.obs.device
+    starts = torch.as_tensor([sum(lengths[:k]) for k in range(len(lengths))], device=dev)
+    ends = torch.cumsum(torch.as_tensor(lengths, device=dev), 0) - 1
+    inside = torch.ones(len(ctx.obs), dtype=torch.bool, device=dev)
+    inside[ends] = False  # the last state of a trajectory has no successor in ctx.obs
+    idx = torch.nonzero(inside).squeeze(1)
+    return starts, torch.cat([ctx.obs[idx], ctx.actions[idx], ctx.obs[idx + 1]], -1)
+
+
 class CRILModel(nn.Module):
     """Start-state generator and dynamics of one task."""
 
@@ -62,14 +75,7 @@ class CRIL(GenerativeReplay):
     def train_models(self, ctx: TaskContext) -> dict[str, float]:
         self.obs_dim, self.act_dim = ctx.obs.shape[1], ctx.actions.shape[1]
         model = self.empty_generator().to(self.device)  # initialised on the CPU, then moved
-        lengths = [len(t) for t in ctx.trajectories]
-        dev = ctx.obs.device
-        starts = torch.as_tensor([sum(lengths[:k]) for k in range(len(lengths))], device=dev)
-        ends = torch.cumsum(torch.as_tensor(lengths, device=dev), 0) - 1
-        inside = torch.ones(len(ctx.obs), dtype=torch.bool, device=dev)
-        inside[ends] = False  # the last state of a trajectory has no successor in ctx.obs
-        idx = torch.nonzero(inside).squeeze(1)
-        rows = torch.cat([ctx.obs[idx], ctx.actions[idx], ctx.obs[idx + 1]], -1)
+        starts, rows = start_and_transition_rows(ctx)
         updates = self.cfg.baselines.generator_updates
         start_loss = fit(model.start, ctx.obs[starts], updates, ctx.generator, ctx.progress)
         dyn_loss = fit(model.dynamics, rows, updates, ctx.generator, ctx.progress)

@@ -11,15 +11,26 @@ their task's data worse than random ones (README, *Replay diagnostics*). ``ss-rl
 not the paper's either, is SS-RL with EWC's penalty on the trunk added to Eq. (13), because
 on cheetah-vel M an old head's error off its buffer was measured to grow with every later
 task while its error on the buffer stayed put, and EWC's anchored trunk held it
-(README, *Table II on cheetah-vel M*).
+(README, *Table II on cheetah-vel M*). ``ss-rl-ownpath``, not the paper's either, keeps
+SS-RL's selected trajectories but gives half of each one's states to the states the task's
+own head reaches when it acts from them, rolled out a few steps through a learned dynamics
+model (CRIL's), so that B_i's μ_i labels also lie where the head goes: over every
+diagnosed trial, an old head's error against μ_j on its own path followed its return more
+closely than its error on B_j or D_j (README, *Where the goal stands*).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+import torch
+
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
+from ssrl_core.baselines.cril import Dynamics, start_and_transition_rows
 from ssrl_core.baselines.ewc import AnchoredTrunk
+from ssrl_core.baselines.generative import fit
+from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, pca_select, random_select, top_return
 from ssrl_core.stitching import MBTSModels, stitch, train_mbts
@@ -88,6 +99,74 @@ class SSRLAnchored(AnchoredTrunk, SSRL):
     """Variant (not the paper's): SS-RL, plus EWC's Fisher penalty on the trunk (same λ and samples as ``ewc``)."""
 
     name = "ss-rl-anchored"
+
+
+class SSRLOwnPath(SSRL):
+    """Variant (not the paper's): SS-RL's buffer, half of whose states are the head's own model rollouts.
+
+    Phase 2 also fits CRIL's one-step model s' = s + f(s, a) on D_i (same width and updates,
+    ``generator_hidden`` and ``generator_updates``). Phase 3 selects B_i as SS-RL does (stitching,
+    Eqs. 7-11); then, per selected trajectory of L states, it keeps the states at even steps and
+    replaces the others by the head's own path: from every ``2h``-th state (h = ``cril_rollout``),
+    π_i acts for h steps in the model, and the h states it reaches are stored. B_i keeps L states
+    per trajectory, as SS-RL's; its targets are μ_i on every stored state, as SS-RL's (Eq. 13). With
+    ``replay_target="data"`` the model states' stored actions are the head's own.
+    """
+
+    name = "ss-rl-ownpath"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.dynamics: Dynamics | None = None
+
+    def train_models(self, ctx: TaskContext) -> dict[str, float]:
+        stats = super().train_models(ctx)
+        b = self.cfg.baselines
+        self.dynamics = Dynamics(ctx.obs.shape[1], ctx.actions.shape[1], b.generator_hidden).to(self.device)
+        _, rows = start_and_transition_rows(ctx)
+        return {**stats, "ownpath_dynamics_loss": fit(self.dynamics, rows, b.generator_updates, ctx.generator)}
+
+    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
+        pool, chosen, stats = super().build_memory(policy, ctx)
+        assert self.dynamics is not None, "phase 2 fits the dynamics model before phase 3"
+        kept = [self.own_path(pool[c], policy, ctx.task) for c in chosen]
+        model_states = sum(len(t) for t in kept) - sum((len(pool[c]) + 1) // 2 for c in chosen)
+        self.dynamics = None
+        return pool + kept, list(range(len(pool), len(pool) + len(kept))), {**stats, "ownpath_model_states": model_states}
+
+    @torch.no_grad()
+    def own_path(self, traj: Trajectory, policy: MultiHeadPolicy, task: int) -> Trajectory:
+        """``traj``'s even-step states, then the head's model rollouts from every 2h-th state (L states in all)."""
+        assert self.dynamics is not None
+        h, n = self.cfg.baselines.cril_rollout, len(traj)
+        norm = policy.normalizers[task]
+        s = tensor(norm(traj.obs[::2 * h]), self.device)
+        visited, acts = [], []
+        for _ in range(h):
+            a = policy(s, task)
+            s = self.dynamics(s, a)
+            visited.append(s)
+            acts.append(policy(s, task))
+        model = host(torch.stack(visited, 1).reshape(-1, s.shape[1])) * norm.std + norm.mean  # raw states
+        model_acts = host(torch.stack(acts, 1).reshape(-1, traj.actions.shape[1]))
+        even = (n + 1) // 2
+        obs = np.concatenate([traj.obs[::2], model[: n - even].astype(traj.obs.dtype)])
+        actions = np.concatenate([traj.actions[::2], model_acts[: n - even].astype(traj.actions.dtype)])
+        zeros = np.zeros(len(obs), dtype=traj.rewards.dtype)
+        return Trajectory(obs, actions, zeros, obs, zeros.astype(bool))
+
+    def state(self) -> dict[str, Any]:
+        d = self.dynamics
+        return {**super().state(), "ownpath": None if d is None else {"dims": [d.obs_dim, d.net[0].in_features - d.obs_dim],
+                                                                        "weights": d.state_dict()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        super().load_state(state)
+        saved = state.get("ownpath")
+        self.dynamics = None
+        if saved:
+            self.dynamics = Dynamics(*saved["dims"], self.cfg.baselines.generator_hidden).to(self.device)
+            self.dynamics.load_state_dict(saved["weights"])
 
 
 class SSRLNoPCA(Rehearsal):

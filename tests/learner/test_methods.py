@@ -136,6 +136,37 @@ def test_anchored_variant_replays_ss_rl_buffers_and_holds_the_trunk_closer(bags,
     assert set(anchored_ck["method_state"]) >= {"fisher", "anchor", "mbts"}, "the checkpoint keeps the anchor for resuming"
 
 
+def test_ownpath_variant_keeps_half_of_ss_rl_buffer_and_adds_the_heads_model_states(bags, tmp_path):
+    """ss-rl-ownpath: B_0 holds as many states as SS-RL's; half of them are SS-RL's (the same selection), the others
+    are no state of D_0 (the head's model rollouts) and lie near the data; a run stopped after phase 2 (the dynamics
+    model in its checkpoint) resumes to the same buffer."""
+    from ssrl_core.bag import load_task_folder
+
+    buffers = {}
+    for m in ("ss-rl", "ss-rl-ownpath"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m), progress=False).run()
+        buffers[m] = load_checkpoint(tmp_path / m / "checkpoints" / "task0-phase3.pt")["buffers"]["0"]["obs"].numpy()
+    plain, own = buffers["ss-rl"], buffers["ss-rl-ownpath"]
+    assert own.shape == plain.shape
+    data = load_task_folder(bags)[1][0].obs
+    in_plain = (own[:, None, :] == plain[None, :, :]).all(-1).any(1)
+    in_data = (own[:, None, :] == data[None, :, :]).all(-1).any(1)
+    assert 0.45 < in_plain.mean() < 0.6, in_plain.mean()
+    assert not in_data[~in_plain].any(), "model states are not dataset states"
+    z = (own[~in_plain] - data.mean(0)) / data.std(0)
+    assert np.isfinite(z).all() and np.abs(z).mean() < 5.0, np.abs(z).mean()
+    count = []
+    stopping = ContinualLearner(bags, tmp_path / "resumed", _cfg("ss-rl-ownpath"), progress=False,
+                                should_stop=lambda: len(count) >= 2,
+                                on_event=lambda k, i: count.append(k) if k == "checkpoint" else None)
+    assert stopping.run() == {"stopped": True}
+    ck = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "latest.pt")
+    assert ck["progress"] == {"task": 0, "phase": 2} and ck["method_state"]["ownpath"] is not None
+    ContinualLearner(bags, tmp_path / "resumed", _cfg("ss-rl-ownpath"), progress=False).run()
+    resumed = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "task0-phase3.pt")["buffers"]["0"]["obs"].numpy()
+    assert np.array_equal(resumed, own)
+
+
 @pytest.mark.parametrize("method", ["dgr", "t-dgr", "cril"])
 def test_generators_draw_states_like_the_data(method, bags, tmp_path):
     cfg = dataclasses.replace(_cfg(method), baselines=dataclasses.replace(_cfg(method).baselines, generator_updates=300))
