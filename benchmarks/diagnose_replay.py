@@ -13,6 +13,9 @@ and reports per old task j (j < last task):
   earned, and where a head that leaves μ_j's path ends up;
 * ``mse_data_by_task``: head j's error on D_j at the end of task j, j + 1, ... (the run's
   ``task<k>-phase3.pt`` checkpoints): when the off-buffer error grows;
+* ``own_path_by_task`` (with ``--paths-by-task``): head j of π at the end of task j, j + 1, ... rolled out
+  again, its return and its error against μ_j on its own path; beside ``mse_data_by_task``, whether the head
+  already leaves μ_j's path when its own task ends (distillation) or only later (forgetting);
 * ``trunk_drift``, ``head_drift``: how far the shared trunk and head j have moved from the end of task j
   to the end, ||θ − θ_j|| / ||θ_j|| over their weights and biases (``task<j>-phase3.pt``): whether the
   trunk or the head carries the change;
@@ -114,6 +117,16 @@ def render(out: list[dict], rows: list[str]) -> str:
                            f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
                            f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
                            f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
+    by_task = [r for r in out if r.get("own_path_by_task")]
+    if by_task:
+        summary.append("\n| row | seed | old task | return after task j, j+1, … | MSE on own path after task j, j+1, … | "
+                       "MSE on D_j after task j, j+1, … | own path ÷ D_j at task j's end |\n|---|---:|---:|---|---|---|---:|\n")
+        for r in by_task:
+            paths = sorted((int(k), v) for k, v in r["own_path_by_task"].items())
+            data = sorted((int(k), v) for k, v in r["mse_data_by_task"].items())
+            summary.append(f"| {r['label']} | {r['seed']} | {r['task']} | {', '.join(f'{v[0]:.1f}' for _, v in paths)} | "
+                           f"{', '.join(f'{v[1]:.4f}' for _, v in paths)} | {', '.join(f'{v:.4f}' for _, v in data)} | "
+                           f"{paths[0][1][1] / data[0][1]:.1f} |\n")
     return "".join(md + summary)
 
 
@@ -124,6 +137,8 @@ def main() -> None:
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go")
+    ap.add_argument("--paths-by-task", action="store_true",
+                    help="also roll out each old head of every task-end checkpoint (own_path_by_task; slower)")
     ap.add_argument("--name", default="", help="file name stem (default: replay-diagnostics-<family>-<quality>)")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -163,6 +178,11 @@ def main() -> None:
                 """Head ``act`` against μ_j on ``states`` (``targets``: μ_j's actions there, when known)."""
                 return float(np.mean((act(states) - (teacher.act_raw(states) if targets is None else targets)) ** 2))
 
+            def own_path_at(act) -> tuple[float, float]:
+                """Return of head ``act`` over the evaluation episodes, and its error against μ_j on the states it visits."""
+                r, _, _, path = rollout(act, seq[j], cfg)
+                return r, mse(path, act)
+
             before = task_ends.get(j)
             on_data = teacher.act_raw(data[j].obs)  # μ_j on D_j, shared by the final π and every task-end checkpoint
 
@@ -179,6 +199,8 @@ def main() -> None:
                         "mse_teacher_path": mse(teacher_path), "mse_own_path": mse(own_path),
                         "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j), on_data) for k, pi in task_ends.items()
                                              if k >= j and j in pi.tasks},
+                        "own_path_by_task": {k: own_path_at(pi.numpy_head(j)) for k, pi in task_ends.items()
+                                             if k >= j and j in pi.tasks} if args.paths_by_task else None,
                         "trunk_drift": None if before is None else relative_drift(before.trunk, policy.trunk),
                         "head_drift": None if before is None else relative_drift(before.head(j), policy.head(j)),
                         "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),

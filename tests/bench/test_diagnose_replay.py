@@ -1,0 +1,31 @@
+"""benchmarks/diagnose_replay.py's report: the per-task-end own-path table and its ratio column."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+_spec = importlib.util.spec_from_file_location(
+    "diagnose_replay", Path(__file__).resolve().parents[2] / "benchmarks" / "diagnose_replay.py")
+dr = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(dr)
+
+
+def _line(by_task):
+    return {"label": "SS-RL", "seed": 0, "task": 1, "final_return": 10.0, "replayed_return": 10.0, "falls": 0,
+            "teacher_falls": 0, "episodes": 5, "mean_steps": 100.0, "teacher_steps": 100.0, "teacher_return": 20.0,
+            "zero_action": 1.0, "uniform_random": 0.0, "mse_buffer": 0.01, "mse_data": 0.04,
+            # JSON keys are strings: the report orders them as task numbers (10 after 2)
+            "mse_data_by_task": {"1": 0.002, "2": 0.03, "10": 0.04},
+            "mse_teacher_path": 0.02, "mse_own_path": 0.05, "coverage": 1.0, "buffer_states": 10,
+            "trunk_drift": 0.1, "head_drift": 0.2, "own_path_by_task": by_task}
+
+
+def test_own_path_by_task_table_orders_task_ends_and_divides_at_the_heads_own_task():
+    report = dr.render([_line({"10": [5.0, 0.09], "1": [30.0, 0.02], "2": [20.0, 0.05]})], ["SS-RL"])
+    row = [ln for ln in report.splitlines() if ln.startswith("| SS-RL | 0 | 1 | 30.0")]
+    assert row == ["| SS-RL | 0 | 1 | 30.0, 20.0, 5.0 | 0.0200, 0.0500, 0.0900 | 0.0020, 0.0300, 0.0400 | 10.0 |"]
+
+
+def test_without_paths_by_task_the_report_has_no_such_table():
+    assert "own path ÷ D_j" not in dr.render([_line(None)], ["SS-RL"])
