@@ -52,7 +52,7 @@ def row_labels(text: str) -> list[str]:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import existing_results, floors, grid, run_grid, trial_summary, write_table
+    from ssrl_core.tables import against_rows, existing_results, floors, grid, run_grid, trial_summary, write_table
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = ({"steps": args.steps} if args.steps else {}) | (
@@ -94,12 +94,19 @@ def _cmd_table(args: argparse.Namespace) -> int:
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
     floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
+    against = {}
+    for other in [t for t in args.against.split(",") if t]:  # their result files only: nothing is trained for them
+        done, found_results = existing_results(grid(other, args.bags, args.scale, seeds, **overrides), args.results)
+        if not done:
+            raise ValueError(f"--against {other}: no result file of its trials in {args.results}")
+        against[other] = against_rows(done, found_results)
     for table, trials in grids.items():
         found = [results[t.key] for t in trials]
         suffix = (f"-steps{args.steps}" if args.steps else "") + (
             f"-alpha{args.teacher_alpha:g}" if args.teacher_alpha is not None else "") + (
             f"-teachers{args.teacher_steps}" if args.teacher_steps else "")
-        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows)
+        path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows,
+                           {o: rows for o, rows in against.items() if o != table})
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
     print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")
@@ -249,6 +256,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="one small result file per finished trial, keyed by config and data content; tables are built from them "
                         "(default: benchmarks/results/trials)")
     p.add_argument("--out", default="tables", help="where the Markdown, CSV and PNG go (default: tables)")
+    p.add_argument("--against", default="",
+                   help="comma-separated tables whose result files (same bags, scale, seeds, teachers) every row is also "
+                        "tested against, e.g. methods for a variant's ablation row (default: none)")
     p.add_argument("--existing", action="store_true",
                    help="train nothing: tables of the result files already in --results, naming the trials not run yet")
     p.set_defaults(func=_cmd_table)

@@ -413,10 +413,50 @@ def _buffers(trials: list[Trial]) -> str:
             + ", ".join(f"{label}: {n}" for label, n in sizes.items()))
 
 
+def against_rows(trials: list[Trial], results: list[dict[str, Any]]) -> dict[str, tuple[list[float], list[float], set[str]]]:
+    """Per row label of another table's trials: (PER per seed, BWT per seed, trial keys), for :func:`write_table`'s
+    ``against``."""
+    rows: dict[str, tuple[list[float], list[float], set[str]]] = {}
+    for t, r in zip(trials, results):
+        per, bwt, keys = rows.setdefault(t.label, ([], [], set()))
+        per.append(r["PER"])
+        keys.add(t.key)
+        if r["BWT"] is not None:
+            bwt.append(r["BWT"])
+    return rows
+
+
+def _against_section(table: str, per: dict[str, list[float]], bwt: dict[str, list[float]], keys: set[str],
+                     other: dict[str, tuple[list[float], list[float], set[str]]]) -> list[str]:
+    """Welch's t (:func:`resolved`) of every row of this table against every row of another, PER and BWT; a row
+    of the other table made of this table's own trials (same label, or the same trials by another name) is left out."""
+    labels = [o for o in other if o not in per and not other[o][2] <= keys]
+    if not labels:
+        return []
+    def cell(t: float | None) -> str:
+        return "–" if t is None else (f"**{t:+.2f}**" if abs(t) > 2 else f"{t:+.2f}")
+    md = [f"\n## Against the rows of the {TABLES[table]['title']} table\n\n"
+          f"Welch's t of this table's row minus that row, over their result files (same data, scale and teachers), "
+          f"PER / BWT; in bold where |t| > 2 (a negative BWT t: this row forgets less). Only rows of at least "
+          f"{MIN_SEEDS} seeds are tested.\n\n",
+          "| row | " + " | ".join(labels) + " |\n|---|" + "---:|" * len(labels) + "\n"]
+    for label, values in per.items():
+        cells = []
+        for o in labels:
+            op, ob, _ = other[o]
+            ok = len(values) >= MIN_SEEDS and len(op) >= MIN_SEEDS
+            tb = resolved(bwt.get(label, []), ob) if ok and len(bwt.get(label, [])) >= MIN_SEEDS and len(ob) >= MIN_SEEDS else None
+            cells.append(f"{cell(resolved(values, op) if ok else None)} / {cell(tb)}")
+        md.append(f"| {label} | " + " | ".join(cells) + " |\n")
+    return md
+
+
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
-                floor_rows: dict[str, list[float]] | None = None) -> Path:
+                floor_rows: dict[str, list[float]] | None = None,
+                against: dict[str, dict[str, tuple[list[float], list[float], set[str]]]] | None = None) -> Path:
     """Markdown and CSV (PER ↑, BWT ↓ of Eq. 14, mean ± std over seeds; each seed's PER; floors; resolved
-    orderings) and the curves PNG."""
+    orderings) and the curves PNG. ``against``: per other table, its rows (:func:`against_rows`); the Markdown
+    then also gives every row's t against each of them."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict[str, Any]]] = {}
@@ -478,6 +518,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
                         np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor),
                         ";".join(seed_pers)])
+    for other_table, other in (against or {}).items():
+        md += _against_section(other_table, per, bwt, {t.key for t in trials}, other)
     (out / f"{name}.md").write_text("".join(md))
     curves = {label: [r["curves"] for r in rs] for label, rs in rows.items()}
     plot_method_curves(curves, out / f"{name}-curves.png", f"{TABLES[table]['title']}, {family}")
@@ -492,5 +534,5 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
 
 
 __all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
-           "train_teachers",
+           "train_teachers", "against_rows",
            "write_table", "trial_summary"]

@@ -10,7 +10,7 @@ from dataclasses import asdict
 import pytest
 
 from ssrl_core.config import TD3BCConfig
-from ssrl_core.tables import TABLES, Trial, floors, grid, resolved, run_grid, teacher_sets, trial_summary, write_table
+from ssrl_core.tables import TABLES, Trial, against_rows, floors, grid, resolved, run_grid, teacher_sets, trial_summary, write_table
 from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 
@@ -129,6 +129,38 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
     assert lines["low"].split(" | ")[-1] == "0: 0.0, 1: 1.0, 2: 2.0 |", "each seed's PER, by seed"
     assert lines["data, mean episode"].split(" | ")[-1] == " |", "a floor has no seeds of its own here"
+
+
+def test_against_another_table_gives_each_rows_welch_t_and_skips_shared_rows(tmp_path):
+    """An ablation row tested against a methods table's rows: t of PER and of BWT, bold past 2; rows both tables hold
+    (SS-RL) and rows of fewer than 3 seeds take no part."""
+    def result(per: float, bwt: float) -> dict:
+        return {"family": "cheetah-vel", "PER": per, "BWT": bwt, "matrix": [[per]], "curves": {"t": [[0, per]]}}
+
+    def trial(label: str, seed: int, method: str) -> Trial:
+        t = _table_trial(tmp_path, label, seed)
+        return Trial(label, t.bags, {**t.config, "method": method})  # the method sets the key, as in a grid
+
+    rows = [("variant", [10.0, 11.0, 12.0], [5.0, 6.0, 7.0]), ("SS-RL", [0.0, 1.0, 2.0], [0.0, 1.0, 2.0])]
+    trials = [trial(label, s, label) for label, p, _ in rows for s in range(3)]
+    results = [result(p, b) for _, ps, bs in rows for p, b in zip(ps, bs)]
+    other = (("Multitask", [20.0, 21.0, 22.0]), ("SS-RL", [0.0, 1.0, 2.0]), ("SS-RL by another name", [0.0, 1.0, 2.0]),
+             ("PackNet", [9.0, 9.5]))
+    other_trials = [trial(label, s, "SS-RL" if label.startswith("SS-RL") else label)
+                    for label, ps in other for s in range(len(ps))]
+    other_results = [result(p, 0.0 if label == "Multitask" else 1.0) for label, ps in other for p in ps]
+    other_results[0]["BWT"] = None  # Multitask has no BWT: its BWT cell is not computable
+    against = {"methods": against_rows(other_trials, other_results)}
+    assert against["methods"]["Multitask"][:2] == ([20.0, 21.0, 22.0], [0.0, 0.0])
+    text = write_table("ablations", trials, results, tmp_path, "t", against=against).read_text()
+    section = text[text.index("## Against the rows of the Comparison (Tables I/II) table"):]
+    header = next(line for line in section.splitlines() if line.startswith("| row |"))
+    assert header == "| row | Multitask | PackNet |", "SS-RL's trials are in both tables: not tested against themselves"
+    lines = {line.split(" | ")[0].strip("| "): line for line in section.splitlines() if line.startswith("| ")}
+    # variant - Multitask: PER means 11 - 21 over a standard error of sqrt(1/3 + 1/3)
+    assert lines["variant"] == f"| variant | **{-10 / (2 / 3) ** 0.5:+.2f}** / – | – / – |"
+    assert lines["SS-RL"].startswith("| SS-RL | **-")
+    assert "Against" not in write_table("ablations", trials, results, tmp_path, "u").read_text()
 
 
 def test_the_ceiling_counts_each_teacher_set_once_and_a_retrained_set_apart(tmp_path):
