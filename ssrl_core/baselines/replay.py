@@ -136,7 +136,10 @@ class SSRLOwnPath(SSRL):
 
     @torch.no_grad()
     def own_path(self, traj: Trajectory, policy: MultiHeadPolicy, task: int) -> Trajectory:
-        """``traj``'s even-step states, then the head's model rollouts from every 2h-th state (L states in all)."""
+        """``traj``'s even-step states, then the head's model rollouts from every 2h-th state (L states in all).
+
+        Only states and actions go into B_i, so the result is not a run of consecutive transitions: its rewards
+        are zero and its ``next_obs`` repeat its states."""
         assert self.dynamics is not None
         h, n = self.cfg.baselines.cril_rollout, len(traj)
         norm = policy.normalizers[task]
