@@ -8,6 +8,10 @@ and reports per old task j (j < last task):
 * ``mse_data``: the same over all states of D_j (what the task's evaluation visits, roughly);
 * ``coverage``: mean distance (normalised states) from a D_j state to its nearest B_j state;
   rows that keep no buffer (EWC, Multitask, ...) show ``mse_buffer`` and ``coverage`` as none;
+* ``path_to_data_states``, ``path_to_model_states``: for a buffer that holds states of no
+  dataset (``ss-rl-ownpath``'s model rollouts), the mean distance (normalised states) from a
+  state of head j's own path to its nearest B_j state of D_j, and to its nearest other B_j state:
+  whether the model's states lie nearer where the head goes than the data's;
 * ``mse_teacher_path``, ``mse_own_path``: the same error over the states μ_j visits in its
   evaluation episodes, and over those head j visits in its own (below): where the return is
   earned, and where a head that leaves μ_j's path ends up;
@@ -56,6 +60,19 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
         d = torch.from_numpy(data[i:i + chunk].astype(np.float32))
         out.append(torch.cdist(d, b).min(dim=1).values)
     return float(torch.cat(out).mean())
+
+
+def path_distances(path: np.ndarray, buffer: np.ndarray | None, data: np.ndarray) -> dict[str, float | None]:
+    """``path_to_data_states`` and ``path_to_model_states`` (module docstring); none unless B_j holds both kinds."""
+    if buffer is None:
+        return {"path_to_data_states": None, "path_to_model_states": None}
+    in_data = np.zeros(len(buffer), dtype=bool)
+    rows = {r.tobytes() for r in data.astype(np.float32)}
+    in_data[:] = [r.tobytes() in rows for r in buffer.astype(np.float32)]
+    if in_data.all() or not in_data.any():
+        return {"path_to_data_states": None, "path_to_model_states": None}
+    return {"path_to_data_states": nearest_distance(path, buffer[in_data]),
+            "path_to_model_states": nearest_distance(path, buffer[~in_data])}
 
 
 def rollout(act, task, cfg: LearnConfig) -> tuple[float, float, int, np.ndarray]:
@@ -117,6 +134,12 @@ def render(out: list[dict], rows: list[str]) -> str:
                            f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
                            f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
                            f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
+    split = [label for label in rows if any(r["label"] == label and r.get("path_to_model_states") is not None for r in out)]
+    if split:
+        summary.append("\n| row | mean distance, own path → B_j's dataset states | mean distance, own path → B_j's other "
+                       "(model) states |\n|---|---:|---:|\n")
+        summary += [f"| {label} | {_num(_mean([r for r in out if r['label'] == label], 'path_to_data_states'), 3)} | "
+                    f"{_num(_mean([r for r in out if r['label'] == label], 'path_to_model_states'), 3)} |\n" for label in split]
     by_task = [r for r in out if r.get("own_path_by_task")]
     if by_task:
         summary.append("\n| row | seed | old task | return after task j, j+1, … | MSE on own path after task j, j+1, … | "
@@ -204,7 +227,8 @@ def main() -> None:
                         "trunk_drift": None if before is None else relative_drift(before.trunk, policy.trunk),
                         "head_drift": None if before is None else relative_drift(before.head(j), policy.head(j)),
                         "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),
-                        "buffer_states": 0 if buf_obs is None else len(buf_obs)})
+                        "buffer_states": 0 if buf_obs is None else len(buf_obs),
+                        **path_distances(norm(own_path), None if buf_obs is None else norm(buf_obs), norm(data[j].obs))})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"

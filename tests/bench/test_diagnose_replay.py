@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 _spec = importlib.util.spec_from_file_location(
     "diagnose_replay", Path(__file__).resolve().parents[2] / "benchmarks" / "diagnose_replay.py")
 dr = importlib.util.module_from_spec(_spec)
@@ -29,3 +31,23 @@ def test_own_path_by_task_table_orders_task_ends_and_divides_at_the_heads_own_ta
 
 def test_without_paths_by_task_the_report_has_no_such_table():
     assert "own path ÷ D_j" not in dr.render([_line(None)], ["SS-RL"])
+
+
+def test_path_distances_split_the_buffer_into_data_and_model_states():
+    import numpy as np
+
+    data = np.array([[0.0, 0.0], [10.0, 0.0]], dtype=np.float32)
+    buffer = np.array([[0.0, 0.0], [10.0, 0.0], [1.0, 1.0]], dtype=np.float32)  # two dataset states, one model state
+    path = np.array([[1.0, 0.0], [1.0, 2.0]], dtype=np.float32)
+    d = dr.path_distances(path, buffer, data)
+    assert d["path_to_data_states"] == pytest.approx((1.0 + 5 ** 0.5) / 2)
+    assert d["path_to_model_states"] == pytest.approx(1.0)
+    # a buffer of dataset states only (SS-RL's), or no buffer: nothing to compare
+    assert dr.path_distances(path, buffer[:2], data) == {"path_to_data_states": None, "path_to_model_states": None}
+    assert dr.path_distances(path, None, data)["path_to_model_states"] is None
+
+
+def test_the_report_gives_the_path_distances_only_for_rows_whose_buffers_hold_model_states():
+    line = {**_line(None), "path_to_data_states": 2.0, "path_to_model_states": 0.5}
+    assert "| SS-RL | 2.000 | 0.500 |" in dr.render([line], ["SS-RL"]).splitlines()
+    assert "model) states" not in dr.render([_line(None)], ["SS-RL"])
