@@ -145,11 +145,12 @@ class SSRLOwnPath(SSRL):
         norm = policy.normalizers[task]
         s = tensor(norm(traj.obs[::2 * h]), self.device)
         visited, acts = [], []
+        a = policy(s, task)
         for _ in range(h):
-            a = policy(s, task)
             s = self.dynamics(s, a)
+            a = policy(s, task)  # the head's action at the state reached: stored, and the next step's
             visited.append(s)
-            acts.append(policy(s, task))
+            acts.append(a)
         model = host(torch.stack(visited, 1).reshape(-1, s.shape[1])) * norm.std + norm.mean  # raw states
         model_acts = host(torch.stack(acts, 1).reshape(-1, traj.actions.shape[1]))
         even = (n + 1) // 2
