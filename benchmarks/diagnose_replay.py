@@ -64,13 +64,13 @@ def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) ->
 
 def path_distances(path: np.ndarray, buffer: np.ndarray | None, data: np.ndarray) -> dict[str, float | None]:
     """``path_to_data_states`` and ``path_to_model_states`` (module docstring); none unless B_j holds both kinds."""
+    none = {"path_to_data_states": None, "path_to_model_states": None}
     if buffer is None:
-        return {"path_to_data_states": None, "path_to_model_states": None}
-    in_data = np.zeros(len(buffer), dtype=bool)
+        return none
     rows = {r.tobytes() for r in data.astype(np.float32)}
-    in_data[:] = [r.tobytes() in rows for r in buffer.astype(np.float32)]
+    in_data = np.array([r.tobytes() in rows for r in buffer.astype(np.float32)])
     if in_data.all() or not in_data.any():
-        return {"path_to_data_states": None, "path_to_model_states": None}
+        return none
     return {"path_to_data_states": nearest_distance(path, buffer[in_data]),
             "path_to_model_states": nearest_distance(path, buffer[~in_data])}
 
@@ -212,6 +212,8 @@ def main() -> None:
             if teacher.info["key"] not in teacher_rollouts:
                 teacher_rollouts[teacher.info["key"]] = rollout(teacher.act_raw, seq[j], cfg)
             ret, steps, falls, own_path = rollout(head, seq[j], cfg)
+            mse_own = mse(own_path)
+            data_n = norm(data[j].obs)
             t_ret, t_steps, t_falls, teacher_path = teacher_rollouts[teacher.info["key"]]
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
                         "replayed_return": ret, "falls": falls, "mean_steps": steps, "episodes": cfg.eval_episodes,
@@ -219,16 +221,18 @@ def main() -> None:
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
                         "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse(data[j].obs, targets=on_data),
-                        "mse_teacher_path": mse(teacher_path), "mse_own_path": mse(own_path),
+                        "mse_teacher_path": mse(teacher_path), "mse_own_path": mse_own,
                         "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j), on_data) for k, pi in task_ends.items()
                                              if k >= j and j in pi.tasks},
-                        "own_path_by_task": {k: own_path_at(pi.numpy_head(j)) for k, pi in task_ends.items()
-                                             if k >= j and j in pi.tasks} if args.paths_by_task else None,
+                        # the last task's end is the final π: its rollout above is not run again
+                        "own_path_by_task": {k: (ret, mse_own) if k == last else own_path_at(pi.numpy_head(j))
+                                             for k, pi in task_ends.items() if k >= j and j in pi.tasks}
+                                            if args.paths_by_task else None,
                         "trunk_drift": None if before is None else relative_drift(before.trunk, policy.trunk),
                         "head_drift": None if before is None else relative_drift(before.head(j), policy.head(j)),
-                        "coverage": None if buf_obs is None else nearest_distance(norm(data[j].obs), norm(buf_obs)),
+                        "coverage": None if buf_obs is None else nearest_distance(data_n, norm(buf_obs)),
                         "buffer_states": 0 if buf_obs is None else len(buf_obs),
-                        **path_distances(norm(own_path), None if buf_obs is None else norm(buf_obs), norm(data[j].obs))})
+                        **path_distances(norm(own_path), None if buf_obs is None else norm(buf_obs), data_n)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
