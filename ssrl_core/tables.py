@@ -440,13 +440,14 @@ def _against_section(table: str, per: dict[str, list[float]], bwt: dict[str, lis
           f"PER / BWT; in bold where |t| > 2 (a negative BWT t: this row forgets less). Only rows of at least "
           f"{MIN_SEEDS} seeds are tested.\n\n",
           "| row | " + " | ".join(labels) + " |\n|---|" + "---:|" * len(labels) + "\n"]
+    def tested(a: list[float], b: list[float]) -> float | None:
+        return resolved(a, b) if len(a) >= MIN_SEEDS and len(b) >= MIN_SEEDS else None
     for label, values in per.items():
         cells = []
         for o in labels:
             op, ob, _ = other[o]
-            ok = len(values) >= MIN_SEEDS and len(op) >= MIN_SEEDS
-            tb = resolved(bwt.get(label, []), ob) if ok and len(bwt.get(label, [])) >= MIN_SEEDS and len(ob) >= MIN_SEEDS else None
-            cells.append(f"{cell(resolved(values, op) if ok else None)} / {cell(tb)}")
+            tb = tested(bwt.get(label, []), ob) if tested(values, op) is not None else None
+            cells.append(f"{cell(tested(values, op))} / {cell(tb)}")
         md.append(f"| {label} | " + " | ".join(cells) + " |\n")
     return md
 
