@@ -414,8 +414,8 @@ def _buffers(trials: list[Trial]) -> str:
 
 
 def against_rows(trials: list[Trial], results: list[dict[str, Any]]) -> dict[str, tuple[list[float], list[float], set[str]]]:
-    """Per row label of another table's trials: (PER per seed, BWT per seed, trial keys), for :func:`write_table`'s
-    ``against``."""
+    """Per row label of a table's trials: (PER per seed, BWT per seed, trial keys); :func:`write_table` reads its own
+    rows through it, and another table's for its ``against``."""
     rows: dict[str, tuple[list[float], list[float], set[str]]] = {}
     for t, r in zip(trials, results):
         per, bwt, keys = rows.setdefault(t.label, ([], [], set()))
@@ -468,8 +468,9 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     family = results[0]["family"]
     quality = Path(trials[0].bags).name
     seeds = sorted({t.config["seed"] for t in trials})
-    per = {label: [r["PER"] for r in rs] for label, rs in rows.items()}
-    bwt = {label: [r["BWT"] for r in rs if r["BWT"] is not None] for label, rs in rows.items()}
+    own = against_rows(trials, results)
+    per = {label: p for label, (p, _, _) in own.items()}
+    bwt = {label: b for label, (_, b, _) in own.items()}
     extra = dict(floor_rows or {})
     sets = teacher_sets(results)
     ceiling = list(sets.values())
