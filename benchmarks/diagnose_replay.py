@@ -117,7 +117,7 @@ def render(out: list[dict], rows: list[str]) -> str:
            f"{r['replayed_return'] / r['mean_steps']:.2f}, {r['teacher_return'] / r['teacher_steps']:.2f} | "
            f"*{r['zero_action']:.1f}* | "
            f"*{r['uniform_random']:.1f}* | {_num(r['mse_buffer'], 4)} | {r['mse_data']:.4f} | "
-           f"{', '.join(f'{v:.3f}' for _, v in sorted((r.get('mse_data_by_task') or {}).items())) or '–'} | "
+           f"{', '.join(f'{v:.3f}' for _, v in sorted((int(k), v) for k, v in (r.get('mse_data_by_task') or {}).items())) or '–'} | "
            f"{_num(r.get('mse_teacher_path'), 4)} | {_num(r.get('mse_own_path'), 4)} | "
            f"{_num(r['coverage'], 2)} | {r['buffer_states']} | "
            f"{_num(r.get('trunk_drift'), 3)}, {_num(r.get('head_drift'), 3)} |\n" for r in out]
@@ -213,6 +213,7 @@ def main() -> None:
                 teacher_rollouts[teacher.info["key"]] = rollout(teacher.act_raw, seq[j], cfg)
             ret, steps, falls, own_path = rollout(head, seq[j], cfg)
             mse_own = mse(own_path)
+            mse_d = mse(data[j].obs, targets=on_data)
             data_n = norm(data[j].obs)
             t_ret, t_steps, t_falls, teacher_path = teacher_rollouts[teacher.info["key"]]
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
@@ -220,11 +221,11 @@ def main() -> None:
                         "teacher_return": t_ret, "teacher_steps": t_steps, "teacher_falls": t_falls,
                         "zero_action": floors[bags, cfg.seed][j]["zero action"],
                         "uniform_random": floors[bags, cfg.seed][j]["uniform random"],
-                        "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse(data[j].obs, targets=on_data),
+                        "mse_buffer": None if buf_obs is None else mse(buf_obs), "mse_data": mse_d,
                         "mse_teacher_path": mse(teacher_path), "mse_own_path": mse_own,
-                        "mse_data_by_task": {k: mse(data[j].obs, pi.numpy_head(j), on_data) for k, pi in task_ends.items()
-                                             if k >= j and j in pi.tasks},
-                        # the last task's end is the final π: its rollout above is not run again
+                        # the last task's end is the final π: its error on D_j and its rollout above are not run again
+                        "mse_data_by_task": {k: mse_d if k == last else mse(data[j].obs, pi.numpy_head(j), on_data)
+                                             for k, pi in task_ends.items() if k >= j and j in pi.tasks},
                         "own_path_by_task": {k: (ret, mse_own) if k == last else own_path_at(pi.numpy_head(j))
                                              for k, pi in task_ends.items() if k >= j and j in pi.tasks}
                                             if args.paths_by_task else None,

@@ -29,6 +29,11 @@ def test_own_path_by_task_table_orders_task_ends_and_divides_at_the_heads_own_ta
     assert row == ["| SS-RL | 0 | 1 | 30.0, 20.0, 5.0 | 0.0200, 0.0500, 0.0900 | 0.0020, 0.0300, 0.0400 | 10.0 |"]
 
 
+def test_the_main_table_orders_task_ends_as_numbers():
+    row = [ln for ln in dr.render([_line(None)], ["SS-RL"]).splitlines() if ln.startswith("| SS-RL | 0 | 1 |")]
+    assert len(row) == 1 and "| 0.002, 0.030, 0.040 |" in row[0]
+
+
 def test_without_paths_by_task_the_report_has_no_such_table():
     assert "own path ÷ D_j" not in dr.render([_line(None)], ["SS-RL"])
 
