@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -93,6 +94,11 @@ def _num(value: float | None, digits: int) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _by_task_end(values: dict | None) -> list[tuple[int, Any]]:
+    """A ``*_by_task`` field's (task end, value) pairs in task order (JSON keys are strings: 10 after 2)."""
+    return sorted((int(k), v) for k, v in (values or {}).items())
+
+
 def _mean(rs: list[dict], field: str) -> float | None:
     values = [r[field] for r in rs if r.get(field) is not None]
     return float(np.mean(values)) if values else None
@@ -117,15 +123,15 @@ def render(out: list[dict], rows: list[str]) -> str:
            f"{r['replayed_return'] / r['mean_steps']:.2f}, {r['teacher_return'] / r['teacher_steps']:.2f} | "
            f"*{r['zero_action']:.1f}* | "
            f"*{r['uniform_random']:.1f}* | {_num(r['mse_buffer'], 4)} | {r['mse_data']:.4f} | "
-           f"{', '.join(f'{v:.3f}' for _, v in sorted((int(k), v) for k, v in (r.get('mse_data_by_task') or {}).items())) or '–'} | "
+           f"{', '.join(f'{v:.3f}' for _, v in _by_task_end(r.get('mse_data_by_task'))) or '–'} | "
            f"{_num(r.get('mse_teacher_path'), 4)} | {_num(r.get('mse_own_path'), 4)} | "
            f"{_num(r['coverage'], 2)} | {r['buffer_states']} | "
            f"{_num(r.get('trunk_drift'), 3)}, {_num(r.get('head_drift'), 3)} |\n" for r in out]
     summary = ["\n| row | mean MSE on B_j | mean MSE on D_j | mean MSE on μ_j's path | mean MSE on own path | "
                "mean D_j → B_j distance | old heads' falls | μ_j's falls | "
                "return per step (heads, μ_j) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
-    for label in rows:
-        rs = [r for r in out if r["label"] == label]
+    by_label = {label: [r for r in out if r["label"] == label] for label in rows}
+    for label, rs in by_label.items():
         if rs:
             n = sum(r["episodes"] for r in rs)
             summary.append(f"| {label} | {_num(_mean(rs, 'mse_buffer'), 4)} | {_num(_mean(rs, 'mse_data'), 4)} | "
@@ -134,19 +140,19 @@ def render(out: list[dict], rows: list[str]) -> str:
                            f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
                            f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
                            f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
-    split = [label for label in rows if any(r["label"] == label and r.get("path_to_model_states") is not None for r in out)]
+    split = {label: rs for label, rs in by_label.items() if any(r.get("path_to_model_states") is not None for r in rs)}
     if split:
         summary.append("\n| row | mean distance, own path → B_j's dataset states | mean distance, own path → B_j's other "
                        "(model) states |\n|---|---:|---:|\n")
-        summary += [f"| {label} | {_num(_mean([r for r in out if r['label'] == label], 'path_to_data_states'), 3)} | "
-                    f"{_num(_mean([r for r in out if r['label'] == label], 'path_to_model_states'), 3)} |\n" for label in split]
+        summary += [f"| {label} | {_num(_mean(rs, 'path_to_data_states'), 3)} | "
+                    f"{_num(_mean(rs, 'path_to_model_states'), 3)} |\n" for label, rs in split.items()]
     by_task = [r for r in out if r.get("own_path_by_task")]
     if by_task:
         summary.append("\n| row | seed | old task | return after task j, j+1, … | MSE on own path after task j, j+1, … | "
                        "MSE on D_j after task j, j+1, … | own path ÷ D_j at task j's end |\n|---|---:|---:|---|---|---|---:|\n")
         for r in by_task:
-            paths = sorted((int(k), v) for k, v in r["own_path_by_task"].items())
-            data = sorted((int(k), v) for k, v in r["mse_data_by_task"].items())
+            paths = _by_task_end(r["own_path_by_task"])
+            data = _by_task_end(r["mse_data_by_task"])
             summary.append(f"| {r['label']} | {r['seed']} | {r['task']} | {', '.join(f'{v[0]:.1f}' for _, v in paths)} | "
                            f"{', '.join(f'{v[1]:.4f}' for _, v in paths)} | {', '.join(f'{v:.4f}' for _, v in data)} | "
                            f"{paths[0][1][1] / data[0][1]:.1f} |\n")
@@ -215,6 +221,7 @@ def main() -> None:
             mse_own = mse(own_path)
             mse_d = mse(data[j].obs, targets=on_data)
             data_n = norm(data[j].obs)
+            buf_n = None if buf_obs is None else norm(buf_obs)
             t_ret, t_steps, t_falls, teacher_path = teacher_rollouts[teacher.info["key"]]
             out.append({"label": rec["label"], "seed": cfg.seed, "task": j, "final_return": rec["matrix"][last][j],
                         "replayed_return": ret, "falls": falls, "mean_steps": steps, "episodes": cfg.eval_episodes,
@@ -231,9 +238,9 @@ def main() -> None:
                                             if args.paths_by_task else None,
                         "trunk_drift": None if before is None else relative_drift(before.trunk, policy.trunk),
                         "head_drift": None if before is None else relative_drift(before.head(j), policy.head(j)),
-                        "coverage": None if buf_obs is None else nearest_distance(data_n, norm(buf_obs)),
+                        "coverage": None if buf_obs is None else nearest_distance(data_n, buf_n),
                         "buffer_states": 0 if buf_obs is None else len(buf_obs),
-                        **path_distances(norm(own_path), None if buf_obs is None else norm(buf_obs), data_n)})
+                        **path_distances(norm(own_path), buf_n, data_n)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"

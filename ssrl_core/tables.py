@@ -446,8 +446,9 @@ def _against_section(table: str, per: dict[str, list[float]], bwt: dict[str, lis
         cells = []
         for o in labels:
             op, ob, _ = other[o]
-            tb = tested(bwt.get(label, []), ob) if tested(values, op) is not None else None
-            cells.append(f"{cell(tested(values, op))} / {cell(tb)}")
+            tp = tested(values, op)
+            tb = tested(bwt.get(label, []), ob) if tp is not None else None
+            cells.append(f"{cell(tp)} / {cell(tb)}")
         md.append(f"| {label} | " + " | ".join(cells) + " |\n")
     return md
 
