@@ -50,17 +50,8 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records, task_floors
 from ssrl_core.policy import MultiHeadPolicy, relative_drift
+from ssrl_core.selection import nearest_distance
 from ssrl_core.teachers import load_or_train
-
-
-def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) -> float:
-    """Mean Euclidean distance from each row of ``data`` to its nearest row of ``buffer``."""
-    b = torch.from_numpy(buffer.astype(np.float32))
-    out = []
-    for i in range(0, len(data), chunk):
-        d = torch.from_numpy(data[i:i + chunk].astype(np.float32))
-        out.append(torch.cdist(d, b).min(dim=1).values)
-    return float(torch.cat(out).mean())
 
 
 def path_distances(path: np.ndarray, buffer: np.ndarray | None, data: np.ndarray) -> dict[str, float | None]:

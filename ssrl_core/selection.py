@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 
@@ -131,3 +132,16 @@ def random_select(trajs: list[Trajectory], n: int, seed: int = 0) -> list[int]:
     """Vanilla ER's buffer: ``n`` trajectories drawn uniformly without replacement."""
     rng = np.random.default_rng(seed)
     return [int(i) for i in rng.choice(len(trajs), size=min(n, len(trajs)), replace=False)]
+
+
+def nearest_distance(data: np.ndarray, buffer: np.ndarray, chunk: int = 4096) -> float:
+    """Mean Euclidean distance from each row of ``data`` to its nearest row of ``buffer``.
+
+    How well a buffer covers its task's data (normalised states): the replay diagnostics' ``coverage``,
+    and the noise scale of ``ss-rl-jitter``."""
+    b = torch.from_numpy(buffer.astype(np.float32))
+    out = []
+    for i in range(0, len(data), chunk):
+        d = torch.from_numpy(data[i:i + chunk].astype(np.float32))
+        out.append(torch.cdist(d, b).min(dim=1).values)
+    return float(torch.cat(out).mean())

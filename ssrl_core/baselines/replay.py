@@ -16,10 +16,17 @@ SS-RL's selected trajectories but gives half of each one's states to the states 
 own head reaches when it acts from them, rolled out a few steps through a learned dynamics
 model (CRIL's), so that B_i's μ_i labels also lie where the head goes: over every
 diagnosed trial, an old head's error against μ_j on its own path followed its return more
-closely than its error on B_j or D_j (README, *Where the goal stands*).
+closely than its error on B_j or D_j (README, *Where the goal stands*). ``ss-rl-jitter``, not the
+paper's either, keeps SS-RL's buffer and Eq. (13) unchanged and adds DGR's self-distillation on states
+spread around B_j, labelled by π before the task: on cheetah-vel M an old head's error off its buffer
+grew with every later task while its error on the buffer stayed put, a larger buffer that lay nearer
+the rest of D_j lowered both that error and the forgetting at every step of Table IV, and DGR, which
+holds π on generated states spread over D_j, was resolved above SS-RL (README, *Table IV on cheetah-vel M*).
 """
 
 from __future__ import annotations
+
+import math
 
 from typing import Any
 
@@ -32,7 +39,7 @@ from ssrl_core.baselines.ewc import AnchoredTrunk
 from ssrl_core.baselines.generative import fit
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.selection import Trajectory, coverage_select, pca_select, random_select, top_return
+from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
 from ssrl_core.stitching import MBTSModels, stitch, train_mbts
 
 
@@ -171,6 +178,63 @@ class SSRLOwnPath(SSRL):
         if saved:
             self.dynamics = Dynamics(*saved["dims"], self.cfg.baselines.generator_hidden).to(self.device)
             self.dynamics.load_state_dict(saved["weights"])
+
+
+class SSRLJitter(SSRL):
+    """Variant (not the paper's): SS-RL, and each old head held to π before the task on states around B_j.
+
+    Phase 3 selects B_i as SS-RL does (stitching, Eqs. 7-11) and keeps its normalised states S_i with a
+    noise scale σ_i = c_i / √d, c_i the mean distance from a state of D_i to its nearest state of S_i and d
+    the state's dimension: Gaussian noise N(0, σ_i² I) moves a state about c_i, so the jittered states lie
+    about as far from B_i as D_i's own states do (nothing is tuned). When task k starts, each earlier task j
+    draws ``generated_pool`` states s̃ = s + ε (s uniform over S_j, ε ~ N(0, σ_j² I)), labelled by π as it
+    was before task k (head j), as DGR labels its generated states. Phase 1 minimises Eq. (13) unchanged plus
+    λ_r · mean_j (π_j(s̃) - π_prev_j(s̃))², one batch per earlier task. It stores nothing beyond B_j and σ_j.
+    """
+
+    name = "ss-rl-jitter"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.anchors: dict[int, tuple[torch.Tensor, float]] = {}
+        """Per finished task j: B_j's normalised states and σ_j."""
+        self.pools: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
+        pool, chosen, stats = super().build_memory(policy, ctx)
+        states = policy.normalizers[ctx.task](np.concatenate([pool[c].obs for c in chosen])).astype(np.float32)
+        sigma = nearest_distance(host(ctx.obs), states) / math.sqrt(states.shape[1])
+        self.anchors[ctx.task] = (tensor(states, self.device), sigma)
+        return pool, chosen, {**stats, "jitter_sigma": sigma}
+
+    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        self.pools = {}
+        if ctx.previous is None:
+            return
+        n = self.cfg.baselines.generated_pool
+        for j, (states, sigma) in sorted(self.anchors.items()):
+            if j < ctx.task:
+                i = torch.randint(len(states), (n,), generator=ctx.generator, device=states.device)
+                noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
+                jittered = states[i] + sigma * noise
+                with torch.no_grad():
+                    self.pools[j] = (jittered, ctx.previous(jittered, j))
+
+    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
+        if not self.pools:
+            return new_loss
+        held = 0.0
+        for j, (states, targets) in self.pools.items():
+            i = torch.randint(len(states), (ctx.batch_size,), generator=ctx.generator, device=states.device)
+            held = held + ((policy(states[i], j) - targets[i]) ** 2).mean()
+        return new_loss + self.cfg.lambda_r * held / len(self.pools)
+
+    def state(self) -> dict[str, Any]:
+        return {**super().state(), "jitter": {str(j): {"states": s, "sigma": sigma} for j, (s, sigma) in self.anchors.items()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        super().load_state(state)
+        self.anchors = {int(j): (a["states"].to(self.device), float(a["sigma"])) for j, a in state.get("jitter", {}).items()}
 
 
 class SSRLNoPCA(Rehearsal):

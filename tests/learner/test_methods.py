@@ -207,3 +207,31 @@ def test_checkpoints_are_verified_and_resume_falls_back_to_an_intact_one(bags, t
     latest.write_bytes(latest.read_bytes()[:2000])
     resumed = ContinualLearner(bags, tmp_path / "cut", cfg, progress=False).run()
     assert resumed["matrix"] == full["matrix"]
+
+
+def test_jitter_variant_keeps_ss_rl_buffer_and_holds_old_heads_around_it(bags, tmp_path):
+    """ss-rl-jitter: the same B_0 as SS-RL; σ_0 = (mean distance from a D_0 state to its nearest B_0 state) / √d;
+    over task 1, head 0 changes less on states jittered around B_0 than SS-RL's head 0 does."""
+    from ssrl_core.bag import load_task_folder
+
+    runs = {}
+    for m in ("ss-rl", "ss-rl-jitter"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
+        runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
+    (plain0, _), (jit0, jit_end) = runs["ss-rl"], runs["ss-rl-jitter"]
+    assert torch.equal(plain0["buffers"]["0"]["obs"], jit0["buffers"]["0"]["obs"]), "same selection as SS-RL"
+    head0 = MultiHeadPolicy.from_checkpoint_state(jit0["policy"])
+    kept = jit_end["method_state"]["jitter"]["0"]
+    states = head0.normalizers[0](jit0["buffers"]["0"]["obs"].numpy())
+    assert np.allclose(kept["states"].numpy(), states, atol=1e-5)
+    data = head0.normalizers[0](load_task_folder(bags)[1][0].obs)
+    nearest = np.sqrt(((data[:, None, :] - states[None, :, :]) ** 2).sum(-1)).min(1).mean()
+    assert kept["sigma"] == pytest.approx(nearest / np.sqrt(states.shape[1]), rel=1e-3)  # cdist computes in float32
+    rng = np.random.default_rng(0)
+    probe = torch.from_numpy((states[rng.integers(len(states), size=2000)]
+                              + kept["sigma"] * rng.standard_normal((2000, states.shape[1]))).astype(np.float32))
+    with torch.no_grad():
+        moved = {m: float(((MultiHeadPolicy.from_checkpoint_state(end["policy"])(probe, 0)
+                            - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
+                 for m, (start, end) in runs.items()}
+    assert moved["ss-rl-jitter"] < 0.7 * moved["ss-rl"], moved
