@@ -8,7 +8,7 @@ the method's generated-replay ratio. A subclass provides the generator of one ta
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from torch import nn
@@ -53,6 +53,31 @@ def fit(model: nn.Module, data: torch.Tensor, updates: int, gen: torch.Generator
     return loss.item()
 
 
+Pools = dict[int, tuple[torch.Tensor, torch.Tensor]]
+"""Per earlier task j: states (head j's normalised space) and their targets, π as it was before the task."""
+
+
+def label_pool(states: torch.Tensor, previous: MultiHeadPolicy, task: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``states`` and head ``task``'s actions on them under ``previous`` (π before the task)."""
+    with torch.no_grad():
+        return states, previous(states, task)
+
+
+def pooled_replay(pools: Pools, ctx: TaskContext, term: Callable[[int, torch.Tensor, torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    """``Σ_j term(j, ŝ, target)`` over one batch of ``ctx.batch_size`` rows drawn from each pool j (callers divide by
+    the number of pools)."""
+    total = 0.0
+    for j, (states, targets) in pools.items():
+        i = torch.randint(len(states), (ctx.batch_size,), generator=ctx.generator, device=states.device)
+        total = total + term(j, states[i], targets[i])
+    return total
+
+
+def imitation_error(policy: MultiHeadPolicy, task: int, states: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """``mean (π_task(ŝ) - target)²``: generated replay's term for one earlier task."""
+    return ((policy(states, task) - targets) ** 2).mean()
+
+
 class GenerativeReplay(ContinualMethod):
     """Base of DGR, t-DGR and CRIL."""
 
@@ -61,7 +86,7 @@ class GenerativeReplay(ContinualMethod):
     def __init__(self, cfg: Any):
         super().__init__(cfg)
         self.generators: dict[int, nn.Module] = {}
-        self.pools: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self.pools: Pools = {}
 
     @property
     def ratio(self) -> float:
@@ -90,21 +115,17 @@ class GenerativeReplay(ContinualMethod):
         for j in sorted(self.generators):
             if j < ctx.task:
                 states = self.generate(j, self.cfg.baselines.generated_pool, ctx.previous, ctx.generator)
-                with torch.no_grad():
-                    self.pools[j] = (states, ctx.previous(states, j))
+                self.pools[j] = label_pool(states, ctx.previous, j)
 
     def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
         if not self.pools:
             return new_loss
-        replay = 0.0
-        for j, (states, targets) in self.pools.items():
-            i = torch.randint(len(states), (ctx.batch_size,), generator=ctx.generator)
-            replay = replay + self.replay_term(policy, ctx, j, states[i], targets[i])
+        replay = pooled_replay(self.pools, ctx, lambda j, s, t: self.replay_term(policy, ctx, j, s, t))
         return (1 - self.ratio) * new_loss + self.ratio * replay / len(self.pools)
 
     def replay_term(self, policy: MultiHeadPolicy, ctx: TaskContext, task: int, states: torch.Tensor,
                     targets: torch.Tensor) -> torch.Tensor:
-        return ((policy(states, task) - targets) ** 2).mean()
+        return imitation_error(policy, task, states, targets)
 
     def state(self) -> dict[str, Any]:
         return {"generators": {str(k): g.state_dict() for k, g in self.generators.items()}}

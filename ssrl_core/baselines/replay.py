@@ -36,7 +36,7 @@ import torch
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
 from ssrl_core.baselines.cril import Dynamics, start_and_transition_rows
 from ssrl_core.baselines.ewc import AnchoredTrunk
-from ssrl_core.baselines.generative import fit
+from ssrl_core.baselines.generative import Pools, fit, imitation_error, label_pool, pooled_replay
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
@@ -198,7 +198,7 @@ class SSRLJitter(SSRL):
         super().__init__(cfg)
         self.anchors: dict[int, tuple[torch.Tensor, float]] = {}
         """Per finished task j: B_j's normalised states and σ_j."""
-        self.pools: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self.pools: Pools = {}
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         pool, chosen, stats = super().build_memory(policy, ctx)
@@ -216,17 +216,12 @@ class SSRLJitter(SSRL):
             if j < ctx.task:
                 i = torch.randint(len(states), (n,), generator=ctx.generator, device=states.device)
                 noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
-                jittered = states[i] + sigma * noise
-                with torch.no_grad():
-                    self.pools[j] = (jittered, ctx.previous(jittered, j))
+                self.pools[j] = label_pool(states[i] + sigma * noise, ctx.previous, j)
 
     def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
         if not self.pools:
             return new_loss
-        held = 0.0
-        for j, (states, targets) in self.pools.items():
-            i = torch.randint(len(states), (ctx.batch_size,), generator=ctx.generator, device=states.device)
-            held = held + ((policy(states[i], j) - targets[i]) ** 2).mean()
+        held = pooled_replay(self.pools, ctx, lambda j, s, t: imitation_error(policy, j, s, t))
         return new_loss + self.cfg.lambda_r * held / len(self.pools)
 
     def state(self) -> dict[str, Any]:
