@@ -20,14 +20,13 @@ closely than its error on B_j or D_j (README, *Where the goal stands*). ``ss-rl-
 paper's either, keeps SS-RL's buffer and Eq. (13) unchanged and adds DGR's self-distillation on states
 spread around B_j, labelled by π before the task: on cheetah-vel M an old head's error off its buffer
 grew with every later task while its error on the buffer stayed put, a larger buffer that lay nearer
-the rest of D_j lowered both that error and the forgetting at every step of Table IV, and DGR, which
+the rest of D_j lowered that error at every step of Table IV and the forgetting from end to end, and DGR, which
 holds π on generated states spread over D_j, was resolved above SS-RL (README, *Table IV on cheetah-vel M*).
 """
 
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import numpy as np
