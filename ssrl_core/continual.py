@@ -54,6 +54,8 @@ class RunState:
     policy: MultiHeadPolicy | None = None
     buffers: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     matrix: list[list[float | None]] = field(default_factory=list)
+    episodes: list[list[list[float] | None]] = field(default_factory=list)
+    """Beside ``matrix``: the evaluation episodes' returns whose mean is each entry (how much one episode moves it)."""
     curves: dict[str, list[tuple[int, float]]] = field(default_factory=dict)
     stitching: dict[str, dict[str, float]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
@@ -166,7 +168,7 @@ class ContinualLearner:
             "policy": state.policy.checkpoint_state(),
             "progress": {"task": state.task, "phase": state.phase},
             "buffers": {str(k): {"obs": torch.from_numpy(o), "actions": torch.from_numpy(a)} for k, (o, a) in state.buffers.items()},
-            "results": {"matrix": state.matrix, "curves": state.curves, "stitching": state.stitching, "timings": state.timings,
+            "results": {"matrix": state.matrix, "episodes": state.episodes, "curves": state.curves, "stitching": state.stitching, "timings": state.timings,
                         "teachers": json.dumps(state.teachers), "diagnostics": json.dumps(state.diagnostics)},
             "method_state": self.method.state() if self.method is not None else {},
         }
@@ -199,7 +201,7 @@ class ContinualLearner:
             task=ck["progress"]["task"], phase=ck["progress"]["phase"],
             policy=MultiHeadPolicy.from_checkpoint_state(ck["policy"]).to_device(self.device),
             buffers={int(k): (v["obs"].numpy(), v["actions"].numpy()) for k, v in ck["buffers"].items()},
-            matrix=res["matrix"], curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
+            matrix=res["matrix"], episodes=res.get("episodes", []), curves={k: [tuple(p) for p in v] for k, v in res["curves"].items()},
             stitching=res["stitching"], timings=res["timings"], teachers=json.loads(res.get("teachers", "{}")),
             diagnostics=json.loads(res.get("diagnostics", "[]")),
         )
@@ -207,6 +209,7 @@ class ContinualLearner:
             self.method.load_state(ck["method_state"])
         if grown:
             state.matrix = [row + [None] * grown for row in state.matrix]
+            state.episodes = [row + [None] * grown for row in state.episodes]
             log.info("continuing the finished run of %d tasks with %d new task(s): %s", len(self.sequence) - grown, grown,
                      ", ".join(t.name for t in self.sequence.tasks[-grown:]))
         log.info("resuming after task %d phase %d from %s", state.task, state.phase, latest)
@@ -443,12 +446,17 @@ class ContinualLearner:
     def _evaluate_row(self, state: RunState, task: int) -> None:
         assert state.policy is not None
         row: list[float | None] = [None] * len(self.sequence)
+        episodes: list[list[float] | None] = [None] * len(self.sequence)
         for j in range(task + 1):
-            row[j] = float(np.mean(episode_returns(state.policy.numpy_head(j), self.sequence[j], self.cfg.eval_episodes,
-                                                   self.cfg.seed * 1000, self.cfg.max_episode_steps)))
-        while len(state.matrix) <= task:
-            state.matrix.append([None] * len(self.sequence))
+            episodes[j] = [float(r) for r in episode_returns(state.policy.numpy_head(j), self.sequence[j],
+                                                              self.cfg.eval_episodes, self.cfg.seed * 1000,
+                                                              self.cfg.max_episode_steps)]
+            row[j] = float(np.mean(episodes[j]))
+        for rows in (state.matrix, state.episodes):
+            while len(rows) <= task:
+                rows.append([None] * len(self.sequence))
         state.matrix[task] = row
+        state.episodes[task] = episodes
         self.on_event("evaluation", {"task": task, "row": row})
         log.info("evaluation after task %d: %s", task + 1,
                  ", ".join(f"{self.sequence[j].name} {v:.1f}" for j, v in enumerate(row) if v is not None))
@@ -506,6 +514,7 @@ class ContinualLearner:
                 self._curve_point(state, step, upto=n - 1)
         state.task, state.phase = n - 1, 3
         state.matrix = [[None] * n for _ in range(n)]
+        state.episodes = [[None] * n for _ in range(n)]
         self._evaluate_row(state, n - 1)
         state.timings["multitask_s"] = round(time.time() - start, 2)
         self._save(state)
@@ -522,7 +531,7 @@ class ContinualLearner:
             floors["teachers on their own tasks"] = float(np.mean([t["return"] for t in state.teachers.values()]))
         results = {"method": self.cfg.method, "family": self.sequence.family, "sequence": self.sequence.to_dict(),
                    "floors": floors, "task_floors": floor,
-                   "matrix": state.matrix, "PER": per, "BWT": bwt, "curves": state.curves,
+                   "matrix": state.matrix, "episodes": state.episodes, "PER": per, "BWT": bwt, "curves": state.curves,
                    "stitching": state.stitching, "timings": state.timings, "teachers": state.teachers,
                    "diagnostics": state.diagnostics, "device": describe(self.device),
                    "config": self.cfg.to_dict()}

@@ -210,7 +210,7 @@ def train_teachers(bags: str, config: dict[str, Any], cache: str, data: Any = No
 
 
 def _write_result(results_dir: str | Path, trial: Trial, results: dict[str, Any]) -> None:
-    keep = ("method", "family", "matrix", "PER", "BWT", "curves", "stitching", "timings", "teachers", "diagnostics",
+    keep = ("method", "family", "matrix", "episodes", "PER", "BWT", "curves", "stitching", "timings", "teachers", "diagnostics",
             "trial_wall_s", "host", "cpu", "device")
     record = {"key": trial.key, "label": trial.label, "data": folder_hash(trial.bags),
               "bags": f"{Path(trial.bags).parent.name}/{Path(trial.bags).name}", "config": trial.config,

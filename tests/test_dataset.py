@@ -101,6 +101,7 @@ def test_a_finished_run_continues_with_new_tasks_without_training_the_old_ones(t
     first = ContinualLearner(two, tmp_path / "run", cfg, progress=False).run()
     later = ContinualLearner(three, tmp_path / "run", cfg, progress=False).run()
     assert len(later["matrix"]) == 3 and later["matrix"][:2] == [row + [None] for row in first["matrix"]]
+    assert later["episodes"][:2] == [row + [None] for row in first["episodes"]]
     assert {k: v for k, v in later["timings"].items() if k.startswith(("task0", "task1"))} == first["timings"], \
         "tasks 0 and 1 are not trained again"
     assert "task2_phase1_s" in later["timings"] and later["matrix"][2][2] is not None

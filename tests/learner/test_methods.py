@@ -33,6 +33,11 @@ def test_shared_fit_save_load_resume(method, bags, tmp_path):
     full = ContinualLearner(bags, tmp_path / "full", cfg, progress=False).run()
     assert full["matrix"][-1][0] is not None and full["matrix"][-1][1] is not None
     assert np.isfinite(full["PER"])
+    for row, episodes in zip(full["matrix"], full["episodes"]):  # each entry is the mean of its evaluation episodes
+        for mean, returns in zip(row, episodes):
+            assert (mean is None) == (returns is None)
+            if returns is not None:
+                assert len(returns) == cfg.eval_episodes and np.mean(returns) == pytest.approx(mean)
     ck = load_checkpoint(tmp_path / "full" / "checkpoints" / "latest.pt")
     assert MultiHeadPolicy.from_checkpoint_state(ck["policy"]).tasks == [0, 1]
     if method == "multitask":
@@ -44,6 +49,7 @@ def test_shared_fit_save_load_resume(method, bags, tmp_path):
     assert stopping.run() == {"stopped": True}
     resumed = ContinualLearner(bags, tmp_path / "resumed", cfg, progress=False).run()
     assert resumed["matrix"] == full["matrix"] and resumed["curves"] == full["curves"]
+    assert resumed["episodes"] == full["episodes"]
 
 
 def test_registry_matches_methods():

@@ -24,7 +24,7 @@ def test_tiny_grid_on_local_ray(tmp_path, monkeypatch):
     files = sorted((tmp_path / "trials").glob("*.json"))
     assert {f.stem for f in files} == {t.key for t in trials}, "one result file per trial, named by its key"
     record = json.loads(files[0].read_text())
-    assert {"matrix", "PER", "BWT", "curves", "timings", "config", "teachers", "data"} <= set(record)
+    assert {"matrix", "episodes", "PER", "BWT", "curves", "timings", "config", "teachers", "data"} <= set(record)
     assert isinstance(record["cpu"], str) and record["cpu"], "the CPU a trial ran on is recorded"
     # Every method of one seed distilled the same shared teachers.
     for seed in (0, 1):
