@@ -385,7 +385,7 @@ class ContinualLearner:
             for _ in range(steps):
                 update(train_teacher=False)
 
-        ctx = self._context(state, task, 1, tensors=(o, a), previous=previous, distill=distill)
+        ctx = self._context(state, task, 1, tensors=(o, a), previous=previous, distill=distill, buffers=state.buffers)
         method.begin_task(policy, ctx)
         for step in range(1, cfg.steps + 1):
             if self.should_stop():

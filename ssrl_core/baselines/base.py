@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import numpy as np
 import torch
 
 from ssrl_core.policy import MultiHeadPolicy
@@ -34,6 +35,8 @@ class TaskContext:
     """π as it was before this task (frozen), for labelling generated states."""
     distill: Callable[[int], None] | None = None
     """Phase 1 only: run more Eq. (13) updates against the teacher."""
+    buffers: dict[int, tuple[np.ndarray, np.ndarray]] | None = None
+    """Phase 1 only: the stored buffers B_j (raw states, Eq. 13's targets) of the tasks learned so far."""
     progress: Callable[[int], Any] | None = None
     device: torch.device = torch.device("cpu")
     """Where the learner computes (``obs`` and ``actions`` lie there; the generator draws there)."""

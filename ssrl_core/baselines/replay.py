@@ -182,9 +182,9 @@ class SSRLOwnPath(SSRL):
 class SSRLJitter(SSRL):
     """Variant (not the paper's): SS-RL, and each old head held to π before the task on states around B_j.
 
-    Phase 3 selects B_i as SS-RL does (stitching, Eqs. 7-11) and keeps its normalised states S_i with a
-    noise scale σ_i = c_i / √d, c_i the mean distance from a state of D_i to its nearest state of S_i and d
-    the state's dimension: Gaussian noise N(0, σ_i² I) moves a state about c_i, so the jittered states lie
+    Phase 3 selects B_i as SS-RL does (stitching, Eqs. 7-11) and keeps a noise scale σ_i = c_i / √d, c_i the
+    mean distance from a state of D_i to its nearest state of B_i (normalised states, S_i) and d the state's
+    dimension: Gaussian noise N(0, σ_i² I) moves a state about c_i, so the jittered states lie
     about as far from B_i as D_i's own states do (nothing is tuned). When task k starts, each earlier task j
     draws ``generated_pool`` states s̃ = s + ε (s uniform over S_j, ε ~ N(0, σ_j² I)), labelled by π as it
     was before task k (head j), as DGR labels its generated states. Phase 1 minimises Eq. (13) unchanged plus
@@ -195,24 +195,26 @@ class SSRLJitter(SSRL):
 
     def __init__(self, cfg: Any):
         super().__init__(cfg)
-        self.anchors: dict[int, tuple[torch.Tensor, float]] = {}
-        """Per finished task j: B_j's normalised states and σ_j."""
+        self.sigmas: dict[int, float] = {}
+        """Per finished task j: σ_j (B_j itself is the loop's, ``ctx.buffers``)."""
         self.pools: Pools = {}
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         pool, chosen, stats = super().build_memory(policy, ctx)
-        states = policy.normalizers[ctx.task](np.concatenate([pool[c].obs for c in chosen])).astype(np.float32)
+        states = policy.normalizers[ctx.task](np.concatenate([pool[c].obs for c in chosen]))
         sigma = nearest_distance(host(ctx.obs), states) / math.sqrt(states.shape[1])
-        self.anchors[ctx.task] = (tensor(states, self.device), sigma)
+        self.sigmas[ctx.task] = sigma
         return pool, chosen, {**stats, "jitter_sigma": sigma}
 
     def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
         self.pools = {}
         if ctx.previous is None:
             return
+        assert ctx.buffers is not None, "phase 1 passes the stored buffers"
         n = self.cfg.baselines.generated_pool
-        for j, (states, sigma) in sorted(self.anchors.items()):
+        for j, sigma in sorted(self.sigmas.items()):
             if j < ctx.task:
+                states = tensor(policy.normalizers[j](ctx.buffers[j][0]), self.device)
                 i = torch.randint(len(states), (n,), generator=ctx.generator, device=states.device)
                 noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
                 self.pools[j] = label_pool(states[i] + sigma * noise, ctx.previous, j)
@@ -224,11 +226,11 @@ class SSRLJitter(SSRL):
         return new_loss + self.cfg.lambda_r * held / len(self.pools)
 
     def state(self) -> dict[str, Any]:
-        return {**super().state(), "jitter": {str(j): {"states": s, "sigma": sigma} for j, (s, sigma) in self.anchors.items()}}
+        return {**super().state(), "jitter": {str(j): {"sigma": sigma} for j, sigma in self.sigmas.items()}}
 
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
-        self.anchors = {int(j): (a["states"].to(self.device), float(a["sigma"])) for j, a in state.get("jitter", {}).items()}
+        self.sigmas = {int(j): float(a["sigma"]) for j, a in state.get("jitter", {}).items()}
 
 
 class SSRLNoPCA(Rehearsal):

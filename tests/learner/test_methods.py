@@ -229,7 +229,6 @@ def test_jitter_variant_keeps_ss_rl_buffer_and_holds_old_heads_around_it(bags, t
     head0 = MultiHeadPolicy.from_checkpoint_state(jit0["policy"])
     kept = jit_end["method_state"]["jitter"]["0"]
     states = head0.normalizers[0](jit0["buffers"]["0"]["obs"].numpy())
-    assert np.allclose(kept["states"].numpy(), states, atol=1e-5)
     data = head0.normalizers[0](load_task_folder(bags)[1][0].obs)
     nearest = np.sqrt(((data[:, None, :] - states[None, :, :]) ** 2).sum(-1)).min(1).mean()
     assert kept["sigma"] == pytest.approx(nearest / np.sqrt(states.shape[1]), rel=1e-3)  # cdist computes in float32
