@@ -52,7 +52,8 @@ def row_labels(text: str) -> list[str]:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import against_rows, existing_results, floors, grid, run_grid, trial_summary, write_table
+    from ssrl_core.tables import (against_rows, existing_results, floors, grid, run_grid, task_floor_rows, trial_summary,
+                                  write_table)
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = ({"steps": args.steps} if args.steps else {}) | (
@@ -94,6 +95,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
     floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
+    floor_tasks = task_floor_rows(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
     against = {}
     for other in [t for t in args.against.split(",") if t]:  # their result files only: nothing is trained for them
         done, found_results = existing_results(grid(other, args.bags, args.scale, seeds, **overrides), args.results)
@@ -106,7 +108,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
             f"-alpha{args.teacher_alpha:g}" if args.teacher_alpha is not None else "") + (
             f"-teachers{args.teacher_steps}" if args.teacher_steps else "")
         path = write_table(table, trials, found, args.out, f"{table}-{family}-{quality}-{args.scale}{suffix}", floor_rows,
-                           {o: rows for o, rows in against.items() if o != table})
+                           {o: rows for o, rows in against.items() if o != table}, floor_tasks)
         print(path.read_text())
         print(json.dumps(trial_summary(trials, found), indent=2))
     print(f"wall time {time.time() - start:.0f} s; tables in {args.out}")

@@ -333,12 +333,10 @@ def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int
     return floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
 
 
-def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
-           cache: str | Path | None = None) -> dict[str, list[float]]:
-    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode.
-
-    With ``cache``, each seed's per-task floors are kept in ``<cache>/floors/`` under the folder's
-    content hash and the evaluation settings, and read from there the next time (they take
+def _seed_floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+                 cache: str | Path | None = None) -> list[list[dict[str, float]]]:
+    """:func:`task_floors` of each seed, in order. With ``cache``, each seed's are kept in ``<cache>/floors/`` under
+    the folder's content hash and the evaluation settings, and read from there the next time (they take
     minutes of rollouts and depend on nothing else)."""
     from ssrl_core.bag import load_task_folder
     from ssrl_core.evaluate import task_floors as floors_of
@@ -357,9 +355,29 @@ def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: i
         if path is not None:
             _write_once(path, json.dumps(tasks).encode())
         per_seed.append(tasks)
-    rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in ("zero action", "uniform random")}
+    return per_seed
+
+
+FLOOR_NAMES = ("zero action", "uniform random", "data, mean episode")
+
+
+def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+           cache: str | Path | None = None) -> dict[str, list[float]]:
+    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode
+    (one value: it does not depend on the seed). Cached as :func:`_seed_floors` says."""
+    per_seed = _seed_floors(bags, seeds, eval_episodes, max_episode_steps, cache)
+    rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in FLOOR_NAMES[:2]}
     rows["data, mean episode"] = [float(np.mean([t["data, mean episode"] for t in per_seed[0]]))]
     return rows
+
+
+def task_floor_rows(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+                    cache: str | Path | None = None) -> dict[str, list[float]]:
+    """The floors per task (means over seeds): what each head's final return in a table's per-task section is set
+    against. Same cache as :func:`floors`."""
+    per_seed = _seed_floors(bags, seeds, eval_episodes, max_episode_steps, cache)
+    return {name: [float(np.mean([tasks[i][name] for tasks in per_seed])) for i in range(len(per_seed[0]))]
+            for name in FLOOR_NAMES}
 
 
 def teacher_sets(results: list[dict[str, Any]]) -> dict[tuple[int, tuple[float, ...]], float]:
@@ -454,12 +472,53 @@ def _against_section(table: str, per: dict[str, list[float]], bwt: dict[str, lis
     return md
 
 
+def _mean_of(values: list[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def per_task_rows(rows: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, list[float | None]]]:
+    """Eq. (14) per task, means over a row's seeds: ``final`` = head i's return after the last task, a[N][i] (PER is
+    their mean); ``lost`` = an old head's return right after its own task minus its final one, a[i][i] − a[N][i]
+    (BWT is their mean); None where not evaluated (Multitask has no a[i][i])."""
+    def lost(m: list[list[float | None]], i: int) -> float | None:
+        return None if m[i][i] is None or m[-1][i] is None else m[i][i] - m[-1][i]
+
+    out = {}
+    for label, rs in rows.items():
+        n = len(rs[0]["matrix"])
+        out[label] = {"final": [_mean_of([r["matrix"][-1][i] for r in rs]) for i in range(n)],
+                      "lost": [_mean_of([lost(r["matrix"], i) for r in rs]) for i in range(n - 1)]}
+    return out
+
+
+def _per_task_section(per_task: dict[str, dict[str, list[float | None]]],
+                      floors_by_task: dict[str, list[float]]) -> list[str]:
+    """The Markdown of :func:`per_task_rows` with the floors per task beside the final returns."""
+    n = len(next(iter(per_task.values()))["final"])
+    def cells(values: list[float | None]) -> str:
+        return " | ".join("–" if v is None else f"{v:.1f}" for v in values)
+    md = ["\n## Per task: where PER and BWT come from\n\n"
+          "Head i's final return a[N][i] (PER is their mean) and, for the old heads, what it lost from right after "
+          "its own task to the end, a[i][i] − a[N][i] (BWT is their mean); means over the row's seeds, – where not "
+          "evaluated. Floors per task in italics, means over seeds (the teachers': over the distinct teacher sets).\n\n",
+          "| row | " + " | ".join(f"final {i}" for i in range(n)) + " | " + " | ".join(f"lost {i}" for i in range(n - 1))
+          + " |\n|---|" + "---:|" * (2 * n - 1) + "\n"]
+    for label, r in per_task.items():
+        md.append(f"| {label} | {cells(r['final'])} | {cells(r['lost'])} |\n")
+    for label, values in floors_by_task.items():
+        md.append(f"| *{label}* | {cells(values)} | " + " | ".join("" for _ in range(n - 1)) + " |\n")
+    return md
+
+
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
                 floor_rows: dict[str, list[float]] | None = None,
-                against: dict[str, dict[str, tuple[list[float], list[float], set[str]]]] | None = None) -> Path:
+                against: dict[str, dict[str, tuple[list[float], list[float], set[str]]]] | None = None,
+                floor_tasks: dict[str, list[float]] | None = None) -> Path:
     """Markdown and CSV (PER ↑, BWT ↓ of Eq. 14, mean ± std over seeds; each seed's PER; floors; resolved
-    orderings) and the curves PNG. ``against``: per other table, its rows (:func:`against_rows`); the Markdown
-    then also gives every row's t against each of them."""
+    orderings), the per-task section and its CSV ``<name>-tasks.csv`` (:func:`per_task_rows`, beside the teachers'
+    own-task returns and ``floor_tasks``, :func:`task_floor_rows`) and the curves PNG. ``against``: per other
+    table, its rows (:func:`against_rows`); the Markdown then also gives every row's t against each of them."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict[str, Any]]] = {}
@@ -524,6 +583,20 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
                         ";".join(seed_pers)])
     for other_table, other in (against or {}).items():
         md += _against_section(other_table, per, bwt, {t.key for t in trials}, other)
+    per_task = per_task_rows(rows)
+    n_tasks = len(results[0]["matrix"])
+    floors_by_task = ({"teachers μ_i on their own tasks (ceiling)": [float(np.mean([ret[i] for _, ret in sets]))
+                                                                     for i in range(n_tasks)]} if sets else {})
+    floors_by_task |= {k: v for k, v in (floor_tasks or {}).items() if len(v) == n_tasks}
+    md += _per_task_section(per_task, floors_by_task)
+    with open(out / f"{name}-tasks.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["row", "floor", "kind", "task", "mean"])
+        for label, r in per_task.items():
+            for kind, values in r.items():
+                w.writerows([label, 0, kind, i, "" if v is None else v] for i, v in enumerate(values))
+        for label, values in floors_by_task.items():
+            w.writerows([label, 1, "final", i, v] for i, v in enumerate(values))
     (out / f"{name}.md").write_text("".join(md))
     curves = {label: [r["curves"] for r in rs] for label, rs in rows.items()}
     plot_method_curves(curves, out / f"{name}-curves.png", f"{TABLES[table]['title']}, {family}")
@@ -537,6 +610,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "grid", "resolved", "run_grid", "run_trial",
+__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "task_floor_rows", "per_task_rows", "grid", "resolved", "run_grid", "run_trial",
            "train_teachers", "against_rows",
            "write_table", "trial_summary"]

@@ -7,6 +7,7 @@ import json
 import warnings
 from dataclasses import asdict
 
+import numpy as np
 import pytest
 
 from ssrl_core.config import TD3BCConfig
@@ -123,7 +124,8 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     trials = [_table_trial(tmp_path, label, s) for label, values in rows for s in range(len(values))]
     results = [result(v) for _, values in rows for v in values]
     text = write_table("methods", trials, results, tmp_path, "t", {"data, mean episode": [-5.0]}).read_text()
-    lines = {line.split(" | ")[0].strip("| *"): line for line in text.splitlines() if line.startswith("| ")}
+    main_table = text.split("\n## ")[0]  # the per-task section below has its own line per row
+    lines = {line.split(" | ")[0].strip("| *"): line for line in main_table.splitlines() if line.startswith("| ")}
     assert "| low, data, mean episode |" in lines["high"], "three seeds each: resolved"
     assert lines["two seeds"].split(" | ")[4] == "", "a row of two seeds resolves nothing, however far apart"
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
@@ -153,7 +155,7 @@ def test_against_another_table_gives_each_rows_welch_t_and_skips_shared_rows(tmp
     against = {"methods": against_rows(other_trials, other_results)}
     assert against["methods"]["Multitask"][:2] == ([20.0, 21.0, 22.0], [0.0, 0.0])
     text = write_table("ablations", trials, results, tmp_path, "t", against=against).read_text()
-    section = text[text.index("## Against the rows of the Comparison (Tables I/II) table"):]
+    section = text[text.index("## Against the rows of the Comparison (Tables I/II) table"):text.index("## Per task")]
     header = next(line for line in section.splitlines() if line.startswith("| row |"))
     assert header == "| row | Multitask | PackNet |", "SS-RL's trials are in both tables: not tested against themselves"
     lines = {line.split(" | ")[0].strip("| "): line for line in section.splitlines() if line.startswith("| ")}
@@ -202,3 +204,34 @@ def test_buffer_table_keeps_the_papers_ratios_at_each_scale(tmp_path):
     for sc in ("paper", "bench"):
         main = {t.label: t.key for t in grid("methods", bags, sc, [0])}["SS-RL"]
         assert {t.label: t.key for t in grid("buffer", bags, sc, [0])}["SS-RL, buffer 150"] == main
+
+
+def test_the_per_task_section_splits_per_and_bwt_by_head(tmp_path):
+    """Each head's final return and loss, means over seeds, PER and BWT their means; Multitask's missing diagonal
+    is '–'; the teachers' and the floors' per-task rows beside them; the same numbers in the CSV."""
+    from ssrl_core.metrics import per_bwt
+
+    def result(matrix: list, teacher_returns: tuple, seed: int) -> dict:
+        per, bwt = per_bwt(matrix)
+        return {"family": "cheetah-vel", "PER": per, "BWT": bwt, "matrix": matrix, "curves": {"t": [[0, per]]},
+                "config": {"seed": seed}, "teachers": {f"t{i}": {"return": v} for i, v in enumerate(teacher_returns)}}
+
+    seq = [[[10.0, None], [4.0, 20.0]], [[12.0, None], [8.0, 30.0]]]  # head 0 loses 6 and 4: 5 on average
+    joint = [[None, None], [9.0, 25.0]]
+    trials = [_table_trial(tmp_path, label, s) for label in ("SS-RL", "Multitask") for s in (0, 1)]
+    results = [result(m, (100.0, 200.0 + 10 * s), s) for s, m in enumerate(seq)] + [result(joint, (100.0, 200.0), 0),
+                                                                                     result(joint, (100.0, 210.0), 1)]
+    text = write_table("methods", trials, results, tmp_path, "t",
+                       floor_tasks={"zero action": [-1.0, -2.0], "wrong length": [0.0]}).read_text()
+    section = text[text.index("## Per task"):]
+    lines = {line.split(" | ")[0].strip("| *"): line for line in section.splitlines() if line.startswith("| ")}
+    assert lines["row"] == "| row | final 0 | final 1 | lost 0 |"
+    assert lines["SS-RL"] == "| SS-RL | 6.0 | 25.0 | 5.0 |", "means over seeds"
+    assert float(lines["SS-RL"].split(" | ")[3].rstrip(" |")) == np.mean([r["BWT"] for r in results[:2]])
+    assert lines["Multitask"] == "| Multitask | 9.0 | 25.0 | – |"
+    assert lines["teachers μ_i on their own tasks (ceiling)"].startswith("| *teachers μ_i on their own tasks (ceiling)* | 100.0 | 205.0 |")
+    assert lines["zero action"].startswith("| *zero action* | -1.0 | -2.0 |") and "wrong length" not in lines
+    rows = list(csv.DictReader(open(tmp_path / "t-tasks.csv")))
+    assert {(r["row"], r["kind"], r["task"]): r["mean"] for r in rows}[("SS-RL", "lost", "0")] == "5.0"
+    assert {(r["row"], r["kind"], r["task"]): r["mean"] for r in rows}[("Multitask", "lost", "0")] == ""
+    assert [r["row"] for r in rows if r["floor"] == "1"] == ["teachers μ_i on their own tasks (ceiling)"] * 2 + ["zero action"] * 2
