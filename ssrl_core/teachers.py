@@ -7,7 +7,9 @@ policy to our multi-head neural network through supervised learning"; OER's
 settings, so it is cached under a hash of exactly those (:func:`teacher_key`): every
 method of a table distils the same, bit-identical μ_i, and the comparison measures only
 what each method does to protect old tasks. The device is not part of the key: a cache
-file holds CPU tensors and loads onto any device.
+file holds CPU tensors and loads onto any device. Nor is the CPU, so that a kept file is
+shared across machines; but another CPU trains another μ_i from the same key, so each file
+records the CPU it was trained on (``info["cpu"]``) beside its own-task return.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from ssrl_core.config import LearnConfig, TD3BCConfig
 from ssrl_core.data import TransitionArrays
 from ssrl_core.device import generator, host, resolve_device, tensor
 from ssrl_core.evaluate import episode_returns
+from ssrl_core.machine import cpu_model
 from ssrl_core.networks import Normalizer, set_seed
 from ssrl_core.tasks import TaskSpec
 from ssrl_core.td3bc import TD3BC
@@ -143,7 +146,7 @@ def load_or_train(cache: str | Path, d: TransitionArrays, task: TaskSpec, cfg: L
     t = Teacher(model, norm, {})
     returns = episode_returns(t.act_raw, task, eval_episodes, seed * 1000, max_episode_steps)
     t.info = {"key": key, "task": task.name, "steps": steps, "seed": seed, "train_s": round(seconds, 1),
-              "returns": returns, "return": float(np.mean(returns)), "data_hash": digest}
+              "returns": returns, "return": float(np.mean(returns)), "data_hash": digest, "cpu": cpu_model()}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
     torch.save({"format": FORMAT, "weights": on_host(model.state_dict()), "info": json.dumps(t.info)}, tmp)  # any device

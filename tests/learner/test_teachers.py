@@ -83,6 +83,8 @@ def test_a_cached_teacher_is_loaded_not_retrained(bags, tmp_path):
     before = path.stat().st_mtime_ns
     again, _ = _teacher(tmp_path, bags, cfg, 1)
     assert path.stat().st_mtime_ns == before and again.info == first.info
+    from ssrl_core.machine import cpu_model
+    assert first.info["cpu"] == cpu_model() and first.info["cpu"], "the file records the CPU it was trained on"
     path.write_bytes(b"damaged")
     retrained, _ = _teacher(tmp_path, bags, cfg, 1)
     assert retrained.info["return"] == first.info["return"], "a damaged cache file is retrained, identically"
