@@ -247,14 +247,21 @@ def test_nodes_survive_fuzzed_observations_and_actions(colcon_install, ros_env, 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_a_running_loop_cleanly_every_time(colcon_install, ros_env, client, checkpoints, sig):
-    """SIGTERM (systemd, docker, launch) and SIGINT end sim_node and policy_node mid-loop with status 0, 4 times in a row."""
+    """SIGTERM (systemd, docker, launch) and SIGINT end sim_node and policy_node mid-loop with status 0, 4 times in a row.
+
+    Each attempt's nodes have names of their own, and the loop is counted only once both are on the graph: the
+    client may still hold the previous attempt's transitions, which would otherwise count as this loop running
+    and send the signal to a node still starting up."""
     good, _, _ = checkpoints
     transitions = []
     client.create_subscription(Float64MultiArray, "transition", lambda m: transitions.append(1), STREAM)
     for attempt in range(4):
-        sim = start_node(colcon_install, ros_env, "sim_node", "max_episode_steps:=30", "n_tasks:=2")
-        policy = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}")
+        names = {f"sim_node_{attempt}", f"policy_node_{attempt}"}
+        sim = start_node(colcon_install, ros_env, "sim_node", "max_episode_steps:=30", "n_tasks:=2",
+                         node_name=f"sim_node_{attempt}")
+        policy = start_node(colcon_install, ros_env, "policy_node", f"checkpoint:={good}", node_name=f"policy_node_{attempt}")
         try:
+            spin_until(client, lambda: names <= set(client.get_node_names()), 60.0, "both nodes to be on the graph")
             k = len(transitions)
             spin_until(client, lambda: len(transitions) > k + 20, 60.0, "the closed loop to run")
         finally:
