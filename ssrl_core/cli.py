@@ -52,8 +52,8 @@ def row_labels(text: str) -> list[str]:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import (against_rows, existing_results, floors, grid, run_grid, task_floor_rows, trial_summary,
-                                  write_table)
+    from ssrl_core.tables import (against_rows, existing_results, floor_means, grid, run_grid, seed_floors, task_floor_rows,
+                                  trial_summary, write_table)
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = ({"steps": args.steps} if args.steps else {}) | (
@@ -94,8 +94,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
                                                                   args.results, args.device)))
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
-    floor_rows = floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
-    floor_tasks = task_floor_rows(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)
+    per_seed_floors = seed_floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)  # rolled out once
+    floor_rows, floor_tasks = floor_means(per_seed_floors), task_floor_rows(per_seed_floors)
     against = {}
     for other in [t for t in args.against.split(",") if t]:  # their result files only: nothing is trained for them
         done, found_results = existing_results(grid(other, args.bags, args.scale, seeds, **overrides), args.results)

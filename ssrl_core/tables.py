@@ -333,8 +333,8 @@ def task_floors(bags: str, seed: int, eval_episodes: int, max_episode_steps: int
     return floors_of(list(seq.tasks), data, seed, eval_episodes, max_episode_steps)
 
 
-def _seed_floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
-                 cache: str | Path | None = None) -> list[list[dict[str, float]]]:
+def seed_floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+                cache: str | Path | None = None) -> list[list[dict[str, float]]]:
     """:func:`task_floors` of each seed, in order. With ``cache``, each seed's are kept in ``<cache>/floors/`` under
     the folder's content hash and the evaluation settings, and read from there the next time (they take
     minutes of rollouts and depend on nothing else)."""
@@ -361,21 +361,23 @@ def _seed_floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_st
 FLOOR_NAMES = ("zero action", "uniform random", "data, mean episode")
 
 
-def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
-           cache: str | Path | None = None) -> dict[str, list[float]]:
-    """PER-like floor rows (means over tasks), per seed: zero action, uniform random; and the data's mean episode
-    (one value: it does not depend on the seed). Cached as :func:`_seed_floors` says."""
-    per_seed = _seed_floors(bags, seeds, eval_episodes, max_episode_steps, cache)
+def floor_means(per_seed: list[list[dict[str, float]]]) -> dict[str, list[float]]:
+    """PER-like floor rows (means over tasks) of :func:`seed_floors`, per seed: zero action, uniform random; and the
+    data's mean episode (one value: it does not depend on the seed)."""
     rows = {name: [float(np.mean([t[name] for t in tasks])) for tasks in per_seed] for name in FLOOR_NAMES[:2]}
     rows["data, mean episode"] = [float(np.mean([t["data, mean episode"] for t in per_seed[0]]))]
     return rows
 
 
-def task_floor_rows(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
-                    cache: str | Path | None = None) -> dict[str, list[float]]:
-    """The floors per task (means over seeds): what each head's final return in a table's per-task section is set
-    against. Same cache as :func:`floors`."""
-    per_seed = _seed_floors(bags, seeds, eval_episodes, max_episode_steps, cache)
+def floors(bags: str, seeds: list[int], eval_episodes: int, max_episode_steps: int,
+           cache: str | Path | None = None) -> dict[str, list[float]]:
+    """:func:`floor_means` of :func:`seed_floors` (cached as it says)."""
+    return floor_means(seed_floors(bags, seeds, eval_episodes, max_episode_steps, cache))
+
+
+def task_floor_rows(per_seed: list[list[dict[str, float]]]) -> dict[str, list[float]]:
+    """The floors per task of :func:`seed_floors` (means over seeds): what each head's final return in a table's
+    per-task section is set against."""
     return {name: [float(np.mean([tasks[i][name] for tasks in per_seed])) for i in range(len(per_seed[0]))]
             for name in FLOOR_NAMES}
 
@@ -610,6 +612,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "task_floors", "task_floor_rows", "per_task_rows", "grid", "resolved", "run_grid", "run_trial",
+__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "floor_means", "seed_floors", "task_floors", "task_floor_rows", "per_task_rows", "grid", "resolved", "run_grid", "run_trial",
            "train_teachers", "against_rows",
            "write_table", "trial_summary"]
