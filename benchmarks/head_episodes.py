@@ -1,0 +1,147 @@
+"""Each final head's return over episodes the learner never evaluated: how far a per-head gap is noise.
+
+A trial scores head i by the mean of ``eval_episodes`` (5 at bench) episodes, reset seeds
+``seed*1000 + k``; its row's a[N][i] (PER is their mean, Eq. 14). On ant-dir one episode's return
+ranges over hundreds to thousands (a fall ends it early), so a per-head difference between two rows
+can be the evaluation's noise. This loads each trial's final π (``runs/cache/<key>``) and rolls every
+head out again over ``--episodes`` new episodes, reset seeds ``seed*1000 + --offset + k``, beside its
+teacher μ_i on the same episodes, and reports per (row, seed, head) the mean, its standard error and
+the falls; per (row, head) the mean over seeds; and, for the first two rows, per head Welch's t over
+seeds of those means (only with 3 seeds a side; an ordering only where |t| > 2) and, seed by seed,
+Welch's t over the episodes. The learner's own evaluation is not changed:
+this is a diagnostic beside it.
+
+    .venv/bin/python benchmarks/head_episodes.py --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)" \\
+        --bags ant-dir/mr --results benchmarks/results/machine-replicate --name head-episodes-ant-dir-mr-amd
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ssrl_core.bag import load_task_folder
+from ssrl_core.checkpoint import load_checkpoint
+from ssrl_core.config import LearnConfig
+from ssrl_core.evaluate import episode_records
+from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.teachers import load_or_train
+
+
+def summarise(records: list[tuple[float, int, bool]]) -> dict:
+    """Mean return, its standard error, falls and the returns of one head's (or teacher's) episodes."""
+    returns = [r for r, _, _ in records]
+    se = float(np.std(returns, ddof=1) / math.sqrt(len(returns))) if len(returns) > 1 else None
+    return {"mean": float(np.mean(returns)), "se": se, "falls": sum(f for _, _, f in records), "returns": returns}
+
+
+def welch(a: list[float], b: list[float], least: int = 3) -> float | None:
+    """Welch's t of mean(a) − mean(b) (None below ``least`` values a side or with no spread)."""
+    if len(a) < least or len(b) < least:
+        return None
+    se = math.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))
+    return None if se == 0 else float((np.mean(a) - np.mean(b)) / se)
+
+
+def render(out: list[dict], rows: list[str], episodes: int) -> str:
+    """Markdown: a line per (row, seed, head), then per (row, head) the means over seeds and the test."""
+    md = [f"| row | seed | head | learner's return (its {out[0]['eval_episodes'] if out else '?'} episodes) | "
+          f"return over {episodes} new episodes ± s.e. | falls | μ_i on them ± s.e. | μ_i's falls |\n",
+          "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
+    md += [f"| {r['label']} | {r['seed']} | {r['head']} | {r['learner_return']:.1f} | {r['head_mean']:.1f} ± {r['head_se']:.1f} | "
+           f"{r['head_falls']} | {r['teacher_mean']:.1f} ± {r['teacher_se']:.1f} | {r['teacher_falls']} |\n" for r in out]
+    heads = sorted({r["head"] for r in out})
+    md.append(f"\nPer head, means over seeds of the {episodes}-episode returns (the learner's 5-episode means in brackets)"
+              + (f"; t: Welch's t over seeds, {rows[0]} minus {rows[1]}" if len(rows) > 1 else "") + ".\n\n")
+    md.append("| head | " + " | ".join(rows) + (" | t |" if len(rows) > 1 else " |") + "\n")
+    md.append("|---:|" + "---:|" * (len(rows) + (len(rows) > 1)) + "\n")
+    for h in heads:
+        cells, means = [], []
+        for label in rows:
+            rs = [r for r in out if r["label"] == label and r["head"] == h]
+            means.append([r["head_mean"] for r in rs])
+            cells.append("–" if not rs else f"{np.mean(means[-1]):.1f} ({np.mean([r['learner_return'] for r in rs]):.1f}), "
+                         f"{len(rs)} seeds")
+        t = welch(means[0], means[1]) if len(rows) > 1 else None
+        md.append(f"| {h} | " + " | ".join(cells) + (f" | {'–' if t is None else f'{t:+.2f}'} |" if len(rows) > 1 else " |") + "\n")
+    paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
+                    & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if len(rows) > 1 else []
+    if paired:
+        md.append(f"\nSeed by seed, on the same {episodes} episodes: Welch's t over episodes, {rows[0]} minus {rows[1]} "
+                  "(the trained policies of that seed held fixed).\n\n| seed | head | difference | t |\n|---:|---:|---:|---:|\n")
+        for seed, h in paired:
+            a, b = ([r for r in out if r["label"] == label and r["seed"] == seed and r["head"] == h][0]["head_returns"]
+                    for label in rows[:2])
+            t = welch(a, b, least=2)
+            md.append(f"| {seed} | {h} | {np.mean(a) - np.mean(b):+.1f} | {'–' if t is None else f'{t:+.2f}'} |\n")
+    ses5 = [r["episode_std"] / math.sqrt(r["eval_episodes"]) for r in out]
+    if ses5:
+        md.append(f"\nThe standard error of one head's {out[0]['eval_episodes']}-episode return, from the spread of its "
+                  f"{episodes} new episodes: median {np.median(ses5):.1f}, range {min(ses5):.1f}-{max(ses5):.1f}.\n")
+    return "".join(md)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rows", default="SS-RL|SS-RL+ (jittered replay; not the paper's)",
+                    help="row labels, |-separated; the first two are tested head by head (default: %(default)s)")
+    ap.add_argument("--bags", default="ant-dir/mr", help="the data folder of the trials, <family>/<quality> (default: %(default)s)")
+    ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files (default: %(default)s)")
+    ap.add_argument("--cache", default="runs/cache", help="run directories and teachers (default: %(default)s)")
+    ap.add_argument("--episodes", type=int, default=20, help="new episodes per head (default: %(default)s)")
+    ap.add_argument("--offset", type=int, default=100,
+                    help="episode k resets with seed*1000 + offset + k; the learner's are offset 0 (default: %(default)s)")
+    ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
+    ap.add_argument("--name", default="", help="file name stem (default: head-episodes-<family>-<quality>)")
+    args = ap.parse_args()
+    if args.episodes < 2:
+        ap.error("--episodes must be at least 2: a standard error needs two episodes")
+    if args.offset < 1:
+        ap.error("--offset must be at least 1: offset 0 replays the learner's own evaluation episodes")
+    torch.set_num_threads(1)
+    rows = [r.strip() for r in args.rows.split("|")]
+    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
+    records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
+    bags = str(Path("bags") / args.bags)
+    seq, data = load_task_folder(bags)
+    teachers: dict[str, dict] = {}  # a teacher is shared by every row of its seed
+    out = []
+    for rec in sorted(records, key=lambda r: (rows.index(r["label"]), r["config"]["seed"])):
+        run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
+        if not run.exists():
+            print(f"{rec['label']} seed {rec['config']['seed']}: no run directory {run.parent.parent}; skipped", flush=True)
+            continue
+        cfg = LearnConfig.from_dict(rec["config"])
+        policy = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(run)["policy"])
+        last = len(rec["matrix"]) - 1
+        start = cfg.seed * 1000 + args.offset
+        for i in range(last + 1):
+            teacher = load_or_train(Path(args.cache) / "teachers", data[i], seq[i], cfg)
+            assert teacher is not None
+            key = teacher.info["key"]
+            if key not in teachers:
+                teachers[key] = summarise(episode_records(teacher.act_raw, seq[i], args.episodes, start, cfg.max_episode_steps))
+            head = summarise(episode_records(policy.numpy_head(i), seq[i], args.episodes, start, cfg.max_episode_steps))
+            t = teachers[key]
+            out.append({"label": rec["label"], "seed": cfg.seed, "head": i, "learner_return": rec["matrix"][last][i],
+                        "eval_episodes": cfg.eval_episodes, "head_mean": head["mean"], "head_se": head["se"],
+                        "episode_std": head["se"] * math.sqrt(args.episodes), "head_falls": head["falls"],
+                        "head_returns": head["returns"], "teacher_mean": t["mean"], "teacher_se": t["se"],
+                        "teacher_falls": t["falls"], "episodes": args.episodes, "first_reset_seed": start})
+            print(f"{rec['label']} seed {cfg.seed} head {i}: {head['mean']:.1f} ± {head['se']:.1f} "
+                  f"(learner {rec['matrix'][last][i]:.1f}; μ_{i} {t['mean']:.1f})", flush=True)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    name = args.name or f"head-episodes-{args.bags.replace('/', '-')}"
+    (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
+    report = render(out, rows, args.episodes)
+    (Path(args.out) / f"{name}.md").write_text(report)
+    print(report)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+"""benchmarks/head_episodes.py's report: means over seeds, the seed rule of its test, the episode-level test."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import pytest
+
+_spec = importlib.util.spec_from_file_location(
+    "head_episodes", Path(__file__).resolve().parents[2] / "benchmarks" / "head_episodes.py")
+he = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(he)
+
+
+def _line(label, seed, head, returns, learner=0.0):
+    s = he.summarise([(r, 1000, False) for r in returns])
+    return {"label": label, "seed": seed, "head": head, "learner_return": learner, "eval_episodes": 5,
+            "head_mean": s["mean"], "head_se": s["se"], "episode_std": s["se"] * math.sqrt(len(returns)),
+            "head_falls": s["falls"], "head_returns": s["returns"], "teacher_mean": 0.0, "teacher_se": 0.0,
+            "teacher_falls": 0}
+
+
+def test_summarise_counts_falls_and_gives_the_standard_error_of_the_mean():
+    s = he.summarise([(1.0, 10, True), (3.0, 1000, False), (5.0, 4, True)])
+    assert s["mean"] == 3.0 and s["falls"] == 2
+    assert s["se"] == pytest.approx(2.0 / math.sqrt(3))
+
+
+def test_welch_needs_three_values_a_side_unless_told_and_spread():
+    assert he.welch([1.0, 2.0], [3.0, 4.0]) is None
+    assert he.welch([1.0, 2.0], [3.0, 4.0], least=2) == pytest.approx(-2.0 / math.sqrt(0.5))
+    assert he.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0]) is None
+
+
+def test_the_report_tests_a_head_over_seeds_only_with_three_seeds_a_side():
+    rows = ["A", "B"]
+    three = [_line("A", s, 0, [10.0 + s, 12.0 + s]) for s in range(3)] + [_line("B", s, 0, [0.0 + s, 2.0 + s]) for s in range(3)]
+    line = [ln for ln in he.render(three, rows, 2).splitlines() if ln.startswith("| 0 | ")][0]
+    assert line.startswith("| 0 | 12.0 (0.0), 3 seeds | 2.0 (0.0), 3 seeds |")
+    assert line.endswith(f"| {he.welch([11.0, 12.0, 13.0], [1.0, 2.0, 3.0]):+.2f} |")
+    two = [ln for ln in he.render(three[1:], rows, 2).splitlines() if ln.startswith("| 0 | ")][0]
+    assert two.endswith("| – |")
+
+
+def test_the_seed_by_seed_test_pairs_the_same_seed_and_head_only():
+    out = [_line("A", 0, 0, [10.0, 12.0, 14.0]), _line("B", 0, 0, [0.0, 2.0, 4.0]), _line("B", 1, 0, [5.0, 6.0])]
+    report = he.render(out, ["A", "B"], 3)
+    paired = [ln for ln in report.splitlines() if ln.startswith("| 0 | 0 | ")]
+    assert paired == [f"| 0 | 0 | +10.0 | {he.welch([10.0, 12.0, 14.0], [0.0, 2.0, 4.0], least=2):+.2f} |"]
+    assert not [ln for ln in report.splitlines() if ln.startswith("| 1 | 0 | ")]
