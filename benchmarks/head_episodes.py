@@ -79,6 +79,19 @@ def render(out: list[dict], rows: list[str], episodes: int) -> str:
                     for label in rows[:2])
             t = welch(a, b, least=2)
             md.append(f"| {seed} | {h} | {np.mean(a) - np.mean(b):+.1f} | {'–' if t is None else f'{t:+.2f}'} |\n")
+    runs = sorted({(r["label"], r["seed"]) for r in out}, key=lambda k: (rows.index(k[0]), k[1]))
+    if runs:
+        md.append(f"\nPer trial, PER (Eq. 14: the mean of its heads' final returns) from the learner's episodes and from the "
+                  f"{episodes} new ones (± s.e.), and the standard error that the learner's {out[0]['eval_episodes']} episodes "
+                  "leave in it (from the new episodes' spread).\n\n| row | seed | PER, learner | PER, new episodes | "
+                  "s.e. of the learner's PER |\n|---|---:|---:|---:|---:|\n")
+        for label, seed in runs:
+            rs = [r for r in out if r["label"] == label and r["seed"] == seed]
+            n = len(rs)
+            se_new = math.sqrt(sum(r["head_se"] ** 2 for r in rs)) / n
+            se_learner = math.sqrt(sum(r["episode_std"] ** 2 / r["eval_episodes"] for r in rs)) / n
+            md.append(f"| {label} | {seed} | {np.mean([r['learner_return'] for r in rs]):.1f} | "
+                      f"{np.mean([r['head_mean'] for r in rs]):.1f} ± {se_new:.1f} | {se_learner:.1f} |\n")
     ses5 = [r["episode_std"] / math.sqrt(r["eval_episodes"]) for r in out]
     if ses5:
         md.append(f"\nThe standard error of one head's {out[0]['eval_episodes']}-episode return, from the spread of its "
@@ -98,13 +111,18 @@ def main() -> None:
                     help="episode k resets with seed*1000 + offset + k; the learner's are offset 0 (default: %(default)s)")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
     ap.add_argument("--name", default="", help="file name stem (default: head-episodes-<family>-<quality>)")
+    ap.add_argument("--from-json", default="", help="rewrite the report from this run's JSON, rolling nothing out")
     args = ap.parse_args()
+    rows = [r.strip() for r in args.rows.split("|")]
+    if args.from_json:
+        out = json.loads(Path(args.from_json).read_text())
+        Path(args.from_json).with_suffix(".md").write_text(render(out, rows, out[0]["episodes"] if out else 0))
+        return
     if args.episodes < 2:
         ap.error("--episodes must be at least 2: a standard error needs two episodes")
     if args.offset < 1:
         ap.error("--offset must be at least 1: offset 0 replays the learner's own evaluation episodes")
     torch.set_num_threads(1)
-    rows = [r.strip() for r in args.rows.split("|")]
     records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     bags = str(Path("bags") / args.bags)

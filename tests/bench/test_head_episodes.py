@@ -50,3 +50,12 @@ def test_the_seed_by_seed_test_pairs_the_same_seed_and_head_only():
     paired = [ln for ln in report.splitlines() if ln.startswith("| 0 | 0 | ")]
     assert paired == [f"| 0 | 0 | +10.0 | {he.welch([10.0, 12.0, 14.0], [0.0, 2.0, 4.0], least=2):+.2f} |"]
     assert not [ln for ln in report.splitlines() if ln.startswith("| 1 | 0 | ")]
+
+
+def test_per_trial_per_is_the_mean_of_its_heads_with_both_standard_errors():
+    a = [_line("A", 0, h, [100.0 * h, 100.0 * h + 20.0], learner=10.0 * h) for h in range(2)]
+    line = [ln for ln in he.render(a, ["A"], 2).splitlines() if ln.startswith("| A | 0 | ")][-1]
+    se_head = 20.0 / math.sqrt(2) / math.sqrt(2)  # std of [x, x + 20] over sqrt(2) episodes
+    std = se_head * math.sqrt(2)
+    assert line == (f"| A | 0 | 5.0 | 60.0 ± {math.sqrt(2 * se_head ** 2) / 2:.1f} | "
+                    f"{math.sqrt(2 * std ** 2 / 5) / 2:.1f} |")
