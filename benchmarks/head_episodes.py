@@ -6,9 +6,10 @@ ranges over hundreds to thousands (a fall ends it early), so a per-head differen
 can be the evaluation's noise. This loads each trial's final π (``runs/cache/<key>``) and rolls every
 head out again over ``--episodes`` new episodes, reset seeds ``seed*1000 + --offset + k``, beside its
 teacher μ_i on the same episodes, and reports per (row, seed, head) the mean, its standard error and
-the falls; per (row, head) the mean over seeds; and, for the first two rows, per head Welch's t over
-seeds of those means (only with 3 seeds a side; an ordering only where |t| > 2) and, seed by seed,
-Welch's t over the episodes. The learner's own evaluation is not changed:
+the falls; per (row, head) and per row (PER) the means over seeds, each row against the first by
+Welch's t over seeds (only with 3 seeds a side; an ordering only where |t| > 2); for the first two
+rows, seed by seed, Welch's t over the episodes; and the standard error that the learner's own
+few episodes leave in each trial's PER. The learner's own evaluation is not changed:
 this is a diagnostic beside it.
 
     .venv/bin/python benchmarks/head_episodes.py --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)" \\
@@ -48,34 +49,56 @@ def welch(a: list[float], b: list[float], least: int = 3) -> float | None:
     return None if se == 0 else float((np.mean(a) - np.mean(b)) / se)
 
 
+def _t(t: float | None) -> str:
+    return "–" if t is None else f"{t:+.2f}"
+
+
+def _per(out: list[dict], label: str, field: str) -> list[float]:
+    """Per seed of ``label``, the mean over its heads of ``field`` (``head_mean``: PER over the new episodes)."""
+    seeds = sorted({r["seed"] for r in out if r["label"] == label})
+    return [float(np.mean([r[field] for r in out if r["label"] == label and r["seed"] == s])) for s in seeds]
+
+
 def render(out: list[dict], rows: list[str], episodes: int) -> str:
-    """Markdown: a line per (row, seed, head), then per (row, head) the means over seeds and the test."""
+    """Markdown: a line per (row, seed, head); per head and per row the means over seeds, each row tested against the
+    first; the first two rows seed by seed; per trial PER and the standard error its evaluation leaves."""
+    rows = [label for label in rows if any(r["label"] == label for r in out)]
     md = [f"| row | seed | head | learner's return (its {out[0]['eval_episodes'] if out else '?'} episodes) | "
           f"return over {episodes} new episodes ± s.e. | falls | μ_i on them ± s.e. | μ_i's falls |\n",
           "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
     md += [f"| {r['label']} | {r['seed']} | {r['head']} | {r['learner_return']:.1f} | {r['head_mean']:.1f} ± {r['head_se']:.1f} | "
            f"{r['head_falls']} | {r['teacher_mean']:.1f} ± {r['teacher_se']:.1f} | {r['teacher_falls']} |\n" for r in out]
-    heads = sorted({r["head"] for r in out})
-    md.append(f"\nPer head, means over seeds of the {episodes}-episode returns (the learner's 5-episode means in brackets)"
-              + (f"; t: Welch's t over seeds, {rows[0]} minus {rows[1]}" if len(rows) > 1 else "") + ".\n\n")
-    md.append("| head | " + " | ".join(rows) + (" | t |" if len(rows) > 1 else " |") + "\n")
-    md.append("|---:|" + "---:|" * (len(rows) + (len(rows) > 1)) + "\n")
-    for h in heads:
-        cells, means = [], []
-        for label in rows:
-            rs = [r for r in out if r["label"] == label and r["head"] == h]
-            means.append([r["head_mean"] for r in rs])
-            cells.append("–" if not rs else f"{np.mean(means[-1]):.1f} ({np.mean([r['learner_return'] for r in rs]):.1f}), "
-                         f"{len(rs)} seeds")
-        t = welch(means[0], means[1]) if len(rows) > 1 else None
-        md.append(f"| {h} | " + " | ".join(cells) + (f" | {'–' if t is None else f'{t:+.2f}'} |" if len(rows) > 1 else " |") + "\n")
+    if not rows:
+        return "".join(md)
+    others = rows[1:]
+    md.append(f"\nPer head, means over seeds of the {episodes}-episode returns (the learner's means in brackets)"
+              + (f"; t: Welch's t over seeds (3 a side), the row named minus {rows[0]}" if others else "") + ".\n\n")
+    md.append("| head | " + " | ".join(rows) + "".join(f" | t, {o}" for o in others) + " |\n")
+    md.append("|---:|" + "---:|" * (len(rows) + len(others)) + "\n")
+    for h in sorted({r["head"] for r in out}):
+        means = {label: [r["head_mean"] for r in out if r["label"] == label and r["head"] == h] for label in rows}
+        learner = {label: [r["learner_return"] for r in out if r["label"] == label and r["head"] == h] for label in rows}
+        cells = ["–" if not means[label] else f"{np.mean(means[label]):.1f} ({np.mean(learner[label]):.1f}), "
+                 f"{len(means[label])} seeds" for label in rows]
+        md.append(f"| {h} | " + " | ".join(cells) + "".join(f" | {_t(welch(means[o], means[rows[0]]))}" for o in others)
+                  + " |\n")
+    md.append(f"\nPer row, PER over seeds (mean ± std) from the learner's episodes and from the {episodes} new ones"
+              + (f"; t: Welch's t over seeds (3 a side), the row minus {rows[0]}" if others else "") + ".\n\n"
+              "| row | seeds | PER, learner | PER, new episodes | t, learner | t, new episodes |\n|---|---:|---:|---:|---:|---:|\n")
+    for label in rows:
+        new, old = _per(out, label, "head_mean"), _per(out, label, "learner_return")
+        spread = (lambda v: f" ± {np.std(v, ddof=1):.1f}" if len(v) > 1 else "")
+        first = label == rows[0]
+        md.append(f"| {label} | {len(new)} | {np.mean(old):.1f}{spread(old)} | {np.mean(new):.1f}{spread(new)} | "
+                  f"{'' if first else _t(welch(old, _per(out, rows[0], 'learner_return')))} | "
+                  f"{'' if first else _t(welch(new, _per(out, rows[0], 'head_mean')))} |\n")
     paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
-                    & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if len(rows) > 1 else []
+                    & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if others else []
     if paired:
-        md.append(f"\nSeed by seed, on the same {episodes} episodes: Welch's t over episodes, {rows[0]} minus {rows[1]} "
+        md.append(f"\nSeed by seed, on the same {episodes} episodes: Welch's t over episodes, {rows[1]} minus {rows[0]} "
                   "(the trained policies of that seed held fixed).\n\n| seed | head | difference | t |\n|---:|---:|---:|---:|\n")
         for seed, h in paired:
-            a, b = ([r for r in out if r["label"] == label and r["seed"] == seed and r["head"] == h][0]["head_returns"]
+            b, a = ([r for r in out if r["label"] == label and r["seed"] == seed and r["head"] == h][0]["head_returns"]
                     for label in rows[:2])
             t = welch(a, b, least=2)
             md.append(f"| {seed} | {h} | {np.mean(a) - np.mean(b):+.1f} | {'–' if t is None else f'{t:+.2f}'} |\n")
@@ -102,7 +125,7 @@ def render(out: list[dict], rows: list[str], episodes: int) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", default="SS-RL|SS-RL+ (jittered replay; not the paper's)",
-                    help="row labels, |-separated; the first two are tested head by head (default: %(default)s)")
+                    help="row labels, |-separated; each is tested against the first, and the first two seed by seed (default: %(default)s)")
     ap.add_argument("--bags", default="ant-dir/mr", help="the data folder of the trials, <family>/<quality> (default: %(default)s)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files (default: %(default)s)")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers (default: %(default)s)")
@@ -111,12 +134,20 @@ def main() -> None:
                     help="episode k resets with seed*1000 + offset + k; the learner's are offset 0 (default: %(default)s)")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
     ap.add_argument("--name", default="", help="file name stem (default: head-episodes-<family>-<quality>)")
-    ap.add_argument("--from-json", default="", help="rewrite the report from this run's JSON, rolling nothing out")
+    ap.add_argument("--from-json", default="",
+                    help="rewrite the report from these runs' JSON files (comma-separated; rows as --rows), rolling nothing "
+                         "out; to --out/--name, or beside the first file without --name")
     args = ap.parse_args()
     rows = [r.strip() for r in args.rows.split("|")]
     if args.from_json:
-        out = json.loads(Path(args.from_json).read_text())
-        Path(args.from_json).with_suffix(".md").write_text(render(out, rows, out[0]["episodes"] if out else 0))
+        files = [Path(f) for f in args.from_json.split(",")]
+        out = [line for f in files for line in json.loads(f.read_text())]
+        if len({line["episodes"] for line in out}) > 1 or len({(line["seed"], line["first_reset_seed"]) for line in out}) \
+                > len({line["seed"] for line in out}):
+            ap.error(f"{args.from_json}: the files roll out different episodes; their heads do not compare")
+        target = Path(args.out) / f"{args.name}.md" if args.name else files[0].with_suffix(".md")
+        target.write_text(render(out, rows, out[0]["episodes"] if out else 0))
+        print(target)
         return
     if args.episodes < 2:
         ap.error("--episodes must be at least 2: a standard error needs two episodes")

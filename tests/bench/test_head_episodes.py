@@ -39,7 +39,7 @@ def test_the_report_tests_a_head_over_seeds_only_with_three_seeds_a_side():
     three = [_line("A", s, 0, [10.0 + s, 12.0 + s]) for s in range(3)] + [_line("B", s, 0, [0.0 + s, 2.0 + s]) for s in range(3)]
     line = [ln for ln in he.render(three, rows, 2).splitlines() if ln.startswith("| 0 | ")][0]
     assert line.startswith("| 0 | 12.0 (0.0), 3 seeds | 2.0 (0.0), 3 seeds |")
-    assert line.endswith(f"| {he.welch([11.0, 12.0, 13.0], [1.0, 2.0, 3.0]):+.2f} |")
+    assert line.endswith(f"| {he.welch([1.0, 2.0, 3.0], [11.0, 12.0, 13.0]):+.2f} |")  # B minus A
     two = [ln for ln in he.render(three[1:], rows, 2).splitlines() if ln.startswith("| 0 | ")][0]
     assert two.endswith("| – |")
 
@@ -48,7 +48,7 @@ def test_the_seed_by_seed_test_pairs_the_same_seed_and_head_only():
     out = [_line("A", 0, 0, [10.0, 12.0, 14.0]), _line("B", 0, 0, [0.0, 2.0, 4.0]), _line("B", 1, 0, [5.0, 6.0])]
     report = he.render(out, ["A", "B"], 3)
     paired = [ln for ln in report.splitlines() if ln.startswith("| 0 | 0 | ")]
-    assert paired == [f"| 0 | 0 | +10.0 | {he.welch([10.0, 12.0, 14.0], [0.0, 2.0, 4.0], least=2):+.2f} |"]
+    assert paired == [f"| 0 | 0 | -10.0 | {he.welch([0.0, 2.0, 4.0], [10.0, 12.0, 14.0], least=2):+.2f} |"]  # B minus A
     assert not [ln for ln in report.splitlines() if ln.startswith("| 1 | 0 | ")]
 
 
@@ -59,3 +59,12 @@ def test_per_trial_per_is_the_mean_of_its_heads_with_both_standard_errors():
     std = se_head * math.sqrt(2)
     assert line == (f"| A | 0 | 5.0 | 60.0 ± {math.sqrt(2 * se_head ** 2) / 2:.1f} | "
                     f"{math.sqrt(2 * std ** 2 / 5) / 2:.1f} |")
+
+
+def test_the_per_row_table_tests_each_row_against_the_first_over_seeds():
+    out = [_line(label, s, h, [base + s + h, base + s + h + 2.0], learner=base)
+           for label, base in (("A", 100.0), ("B", 0.0)) for s in range(3) for h in range(2)]
+    line = [ln for ln in he.render(out, ["A", "B", "C"], 2).splitlines() if ln.startswith("| B | 3 | ")][0]
+    new_a, new_b = [101.5, 102.5, 103.5], [1.5, 2.5, 3.5]  # per seed: the mean over heads of each head's mean
+    assert line == f"| B | 3 | 0.0 ± 0.0 | 2.5 ± 1.0 | – | {he.welch(new_b, new_a):+.2f} |"
+    assert "C" not in he.render(out, ["A", "B", "C"], 2).split("\n\n")[1]  # a row with no trial gets no column
