@@ -31,6 +31,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
 from ssrl_core.policy import MultiHeadPolicy
+from ssrl_core.tables import floor_means, seed_floors
 from ssrl_core.teachers import load_or_train
 
 
@@ -59,9 +60,11 @@ def _per(out: list[dict], label: str, field: str) -> list[float]:
     return [float(np.mean([r[field] for r in out if r["label"] == label and r["seed"] == s])) for s in seeds]
 
 
-def render(out: list[dict], rows: list[str], episodes: int) -> str:
+def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, list[float]] | None = None) -> str:
     """Markdown: a line per (row, seed, head); per head and per row the means over seeds, each row tested against the
-    first; the first two rows seed by seed; per trial PER and the standard error its evaluation leaves."""
+    first, beside the teachers' ceiling on the new episodes and ``floors`` (:func:`ssrl_core.tables.floor_means`, per
+    seed, over the learner's episodes); the first two rows seed by seed; per trial PER and the standard error its
+    evaluation leaves."""
     rows = [label for label in rows if any(r["label"] == label for r in out)]
     md = [f"| row | seed | head | learner's return (its {out[0]['eval_episodes'] if out else '?'} episodes) | "
           f"return over {episodes} new episodes ± s.e. | falls | μ_i on them ± s.e. | μ_i's falls |\n",
@@ -92,6 +95,14 @@ def render(out: list[dict], rows: list[str], episodes: int) -> str:
         md.append(f"| {label} | {len(new)} | {np.mean(old):.1f}{spread(old)} | {np.mean(new):.1f}{spread(new)} | "
                   f"{'' if first else _t(welch(old, _per(out, rows[0], 'learner_return')))} | "
                   f"{'' if first else _t(welch(new, _per(out, rows[0], 'head_mean')))} |\n")
+    ceiling = [float(np.mean([next(r["teacher_mean"] for r in out if r["seed"] == s and r["head"] == h)
+                              for h in sorted({r["head"] for r in out if r["seed"] == s})]))
+               for s in sorted({r["seed"] for r in out})]
+    md.append(f"| *teachers μ_i on the new episodes (ceiling)* | {len(ceiling)} | | {np.mean(ceiling):.1f}{spread(ceiling)} | | "
+              f"{_t(welch(ceiling, _per(out, rows[0], 'head_mean')))} |\n")
+    for name, values in (floors or {}).items():
+        md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {np.mean(values):.1f}{spread(values)} | | "
+                  f"{_t(welch(values, _per(out, rows[0], 'learner_return')))} | |\n")
     paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
                     & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if others else []
     if paired:
@@ -139,6 +150,18 @@ def main() -> None:
                          "out; to --out/--name, or beside the first file without --name")
     args = ap.parse_args()
     rows = [r.strip() for r in args.rows.split("|")]
+    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
+    records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
+    bags = str(Path("bags") / args.bags)
+
+    def floors_of(out: list[dict]) -> dict[str, list[float]] | None:
+        """The tables' floors of the seeds in ``out`` (cached in ``--cache``), from the trials' evaluation settings."""
+        if not out or not records:
+            return None
+        cfg = LearnConfig.from_dict(records[0]["config"])
+        return floor_means(seed_floors(bags, sorted({r["seed"] for r in out}), cfg.eval_episodes, cfg.max_episode_steps,
+                                       args.cache))
+
     if args.from_json:
         files = [Path(f) for f in args.from_json.split(",")]
         out = [line for f in files for line in json.loads(f.read_text())]
@@ -146,7 +169,7 @@ def main() -> None:
                 > len({line["seed"] for line in out}):
             ap.error(f"{args.from_json}: the files roll out different episodes; their heads do not compare")
         target = Path(args.out) / f"{args.name}.md" if args.name else files[0].with_suffix(".md")
-        target.write_text(render(out, rows, out[0]["episodes"] if out else 0))
+        target.write_text(render(out, rows, out[0]["episodes"] if out else 0, floors_of(out)))
         print(target)
         return
     if args.episodes < 2:
@@ -154,9 +177,6 @@ def main() -> None:
     if args.offset < 1:
         ap.error("--offset must be at least 1: offset 0 replays the learner's own evaluation episodes")
     torch.set_num_threads(1)
-    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
-    records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
-    bags = str(Path("bags") / args.bags)
     seq, data = load_task_folder(bags)
     teachers: dict[str, dict] = {}  # a teacher is shared by every row of its seed
     out = []
@@ -187,7 +207,7 @@ def main() -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     name = args.name or f"head-episodes-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
-    report = render(out, rows, args.episodes)
+    report = render(out, rows, args.episodes, floors_of(out))
     (Path(args.out) / f"{name}.md").write_text(report)
     print(report)
 

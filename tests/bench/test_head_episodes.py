@@ -68,3 +68,13 @@ def test_the_per_row_table_tests_each_row_against_the_first_over_seeds():
     new_a, new_b = [101.5, 102.5, 103.5], [1.5, 2.5, 3.5]  # per seed: the mean over heads of each head's mean
     assert line == f"| B | 3 | 0.0 ± 0.0 | 2.5 ± 1.0 | – | {he.welch(new_b, new_a):+.2f} |"
     assert "C" not in he.render(out, ["A", "B", "C"], 2).split("\n\n")[1]  # a row with no trial gets no column
+
+
+def test_the_per_row_table_sets_the_rows_beside_the_teachers_and_the_floors():
+    out = [{**_line("A", s, h, [100.0, 102.0]), "teacher_mean": 200.0 + s} for s in range(3) for h in range(2)]
+    report = he.render(out, ["A"], 2, {"zero action": [50.0, 50.0, 50.0], "data, mean episode": [10.0]})
+    lines = report.splitlines()
+    t = he.welch([200.0, 201.0, 202.0], [101.0, 101.0, 101.0])  # the ceiling against the first row's new-episode PER
+    assert f"| *teachers μ_i on the new episodes (ceiling)* | 3 | | 201.0 ± 1.0 | | {t:+.2f} |" in lines
+    assert "| *zero action (the learner's episodes)* | 3 | 50.0 ± 0.0 | | – | |" in lines  # no spread either side: no t
+    assert "| *data, mean episode (the learner's episodes)* | 1 | 10.0 | | – | |" in lines
