@@ -31,7 +31,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.tables import floor_means, seed_floors
+from ssrl_core.tables import MIN_SEEDS, floor_means, resolved, seed_floors
 from ssrl_core.teachers import load_or_train
 
 
@@ -42,12 +42,14 @@ def summarise(records: list[tuple[float, int, bool]]) -> dict:
     return {"mean": float(np.mean(returns)), "se": se, "falls": sum(f for _, _, f in records), "returns": returns}
 
 
-def welch(a: list[float], b: list[float], least: int = 3) -> float | None:
-    """Welch's t of mean(a) − mean(b) (None below ``least`` values a side or with no spread)."""
-    if len(a) < least or len(b) < least:
-        return None
-    se = math.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))
-    return None if se == 0 else float((np.mean(a) - np.mean(b)) / se)
+def welch(a: list[float], b: list[float], least: int = MIN_SEEDS) -> float | None:
+    """:func:`ssrl_core.tables.resolved` (Welch's t of mean(a) − mean(b)) where each side holds ``least`` values."""
+    return None if min(len(a), len(b)) < least else resolved(a, b)
+
+
+def _floor_t(values: list[float], first: list[float]) -> float | None:
+    """A floor against the first row, as the tables test it: the data's mean episode (one value) is a constant."""
+    return welch(values, first) if len(values) != 1 else (resolved(values, first) if len(first) >= MIN_SEEDS else None)
 
 
 def _t(t: float | None) -> str:
@@ -102,7 +104,7 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
               f"{_t(welch(ceiling, _per(out, rows[0], 'head_mean')))} |\n")
     for name, values in (floors or {}).items():
         md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {np.mean(values):.1f}{spread(values)} | | "
-                  f"{_t(welch(values, _per(out, rows[0], 'learner_return')))} | |\n")
+                  f"{_t(_floor_t(values, _per(out, rows[0], 'learner_return')))} | |\n")
     paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
                     & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if others else []
     if paired:

@@ -28,10 +28,10 @@ def test_summarise_counts_falls_and_gives_the_standard_error_of_the_mean():
     assert s["se"] == pytest.approx(2.0 / math.sqrt(3))
 
 
-def test_welch_needs_three_values_a_side_unless_told_and_spread():
+def test_welch_needs_three_values_a_side_unless_told():
     assert he.welch([1.0, 2.0], [3.0, 4.0]) is None
     assert he.welch([1.0, 2.0], [3.0, 4.0], least=2) == pytest.approx(-2.0 / math.sqrt(0.5))
-    assert he.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0]) is None
+    assert he.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0]) == 0.0  # as the tables: exact on both sides, no difference
 
 
 def test_the_report_tests_a_head_over_seeds_only_with_three_seeds_a_side():
@@ -66,7 +66,7 @@ def test_the_per_row_table_tests_each_row_against_the_first_over_seeds():
            for label, base in (("A", 100.0), ("B", 0.0)) for s in range(3) for h in range(2)]
     line = [ln for ln in he.render(out, ["A", "B", "C"], 2).splitlines() if ln.startswith("| B | 3 | ")][0]
     new_a, new_b = [101.5, 102.5, 103.5], [1.5, 2.5, 3.5]  # per seed: the mean over heads of each head's mean
-    assert line == f"| B | 3 | 0.0 ± 0.0 | 2.5 ± 1.0 | – | {he.welch(new_b, new_a):+.2f} |"
+    assert line == f"| B | 3 | 0.0 ± 0.0 | 2.5 ± 1.0 | -inf | {he.welch(new_b, new_a):+.2f} |"  # learner: exact both sides
     assert "C" not in he.render(out, ["A", "B", "C"], 2).split("\n\n")[1]  # a row with no trial gets no column
 
 
@@ -76,5 +76,5 @@ def test_the_per_row_table_sets_the_rows_beside_the_teachers_and_the_floors():
     lines = report.splitlines()
     t = he.welch([200.0, 201.0, 202.0], [101.0, 101.0, 101.0])  # the ceiling against the first row's new-episode PER
     assert f"| *teachers μ_i on the new episodes (ceiling)* | 3 | | 201.0 ± 1.0 | | {t:+.2f} |" in lines
-    assert "| *zero action (the learner's episodes)* | 3 | 50.0 ± 0.0 | | – | |" in lines  # no spread either side: no t
-    assert "| *data, mean episode (the learner's episodes)* | 1 | 10.0 | | – | |" in lines
+    assert "| *zero action (the learner's episodes)* | 3 | 50.0 ± 0.0 | | +inf | |" in lines  # exact both sides, as the tables
+    assert "| *data, mean episode (the learner's episodes)* | 1 | 10.0 | | +inf | |" in lines  # a constant takes part
