@@ -31,7 +31,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.tables import MIN_SEEDS, floor_means, resolved, seed_floors
+from ssrl_core.tables import MIN_SEEDS, _mean_std, floor_means, resolved, seed_floors
 from ssrl_core.teachers import load_or_train
 
 
@@ -54,6 +54,11 @@ def _floor_t(values: list[float], first: list[float]) -> float | None:
 
 def _t(t: float | None) -> str:
     return "–" if t is None else f"{t:+.2f}"
+
+
+def _learner_se(r: dict) -> float:
+    """The standard error of one head's return over the learner's ``eval_episodes``, from its new episodes' spread."""
+    return float(np.std(r["head_returns"], ddof=1) / math.sqrt(r["eval_episodes"]))
 
 
 def _per(out: list[dict], label: str, field: str) -> list[float]:
@@ -90,21 +95,20 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
     md.append(f"\nPer row, PER over seeds (mean ± std) from the learner's episodes and from the {episodes} new ones"
               + (f"; t: Welch's t over seeds (3 a side), the row minus {rows[0]}" if others else "") + ".\n\n"
               "| row | seeds | PER, learner | PER, new episodes | t, learner | t, new episodes |\n|---|---:|---:|---:|---:|---:|\n")
+    first_new, first_old = _per(out, rows[0], "head_mean"), _per(out, rows[0], "learner_return")
     for label in rows:
         new, old = _per(out, label, "head_mean"), _per(out, label, "learner_return")
-        spread = (lambda v: f" ± {np.std(v, ddof=1):.1f}" if len(v) > 1 else "")
         first = label == rows[0]
-        md.append(f"| {label} | {len(new)} | {np.mean(old):.1f}{spread(old)} | {np.mean(new):.1f}{spread(new)} | "
-                  f"{'' if first else _t(welch(old, _per(out, rows[0], 'learner_return')))} | "
-                  f"{'' if first else _t(welch(new, _per(out, rows[0], 'head_mean')))} |\n")
+        md.append(f"| {label} | {len(new)} | {_mean_std(old)} | {_mean_std(new)} | "
+                  f"{'' if first else _t(welch(old, first_old))} | {'' if first else _t(welch(new, first_new))} |\n")
     ceiling = [float(np.mean([next(r["teacher_mean"] for r in out if r["seed"] == s and r["head"] == h)
                               for h in sorted({r["head"] for r in out if r["seed"] == s})]))
                for s in sorted({r["seed"] for r in out})]
-    md.append(f"| *teachers μ_i on the new episodes (ceiling)* | {len(ceiling)} | | {np.mean(ceiling):.1f}{spread(ceiling)} | | "
-              f"{_t(welch(ceiling, _per(out, rows[0], 'head_mean')))} |\n")
+    md.append(f"| *teachers μ_i on the new episodes (ceiling)* | {len(ceiling)} | | {_mean_std(ceiling)} | | "
+              f"{_t(welch(ceiling, first_new))} |\n")
     for name, values in (floors or {}).items():
-        md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {np.mean(values):.1f}{spread(values)} | | "
-                  f"{_t(_floor_t(values, _per(out, rows[0], 'learner_return')))} | |\n")
+        md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {_mean_std(values)} | | "
+                  f"{_t(_floor_t(values, first_old))} | |\n")
     paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
                     & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if others else []
     if paired:
@@ -113,8 +117,7 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
         for seed, h in paired:
             b, a = ([r for r in out if r["label"] == label and r["seed"] == seed and r["head"] == h][0]["head_returns"]
                     for label in rows[:2])
-            t = welch(a, b, least=2)
-            md.append(f"| {seed} | {h} | {np.mean(a) - np.mean(b):+.1f} | {'–' if t is None else f'{t:+.2f}'} |\n")
+            md.append(f"| {seed} | {h} | {np.mean(a) - np.mean(b):+.1f} | {_t(welch(a, b, least=2))} |\n")
     runs = sorted({(r["label"], r["seed"]) for r in out}, key=lambda k: (rows.index(k[0]), k[1]))
     if runs:
         md.append(f"\nPer trial, PER (Eq. 14: the mean of its heads' final returns) from the learner's episodes and from the "
@@ -125,10 +128,10 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
             rs = [r for r in out if r["label"] == label and r["seed"] == seed]
             n = len(rs)
             se_new = math.sqrt(sum(r["head_se"] ** 2 for r in rs)) / n
-            se_learner = math.sqrt(sum(r["episode_std"] ** 2 / r["eval_episodes"] for r in rs)) / n
+            se_learner = math.sqrt(sum(_learner_se(r) ** 2 for r in rs)) / n
             md.append(f"| {label} | {seed} | {np.mean([r['learner_return'] for r in rs]):.1f} | "
                       f"{np.mean([r['head_mean'] for r in rs]):.1f} ± {se_new:.1f} | {se_learner:.1f} |\n")
-    ses5 = [r["episode_std"] / math.sqrt(r["eval_episodes"]) for r in out]
+    ses5 = [_learner_se(r) for r in out]
     if ses5:
         md.append(f"\nThe standard error of one head's {out[0]['eval_episodes']}-episode return, from the spread of its "
                   f"{episodes} new episodes: median {np.median(ses5):.1f}, range {min(ses5):.1f}-{max(ses5):.1f}.\n")
@@ -201,7 +204,7 @@ def main() -> None:
             t = teachers[key]
             out.append({"label": rec["label"], "seed": cfg.seed, "head": i, "learner_return": rec["matrix"][last][i],
                         "eval_episodes": cfg.eval_episodes, "head_mean": head["mean"], "head_se": head["se"],
-                        "episode_std": head["se"] * math.sqrt(args.episodes), "head_falls": head["falls"],
+                        "head_falls": head["falls"],
                         "head_returns": head["returns"], "teacher_mean": t["mean"], "teacher_se": t["se"],
                         "teacher_falls": t["falls"], "episodes": args.episodes, "first_reset_seed": start})
             print(f"{rec['label']} seed {cfg.seed} head {i}: {head['mean']:.1f} ± {head['se']:.1f} "

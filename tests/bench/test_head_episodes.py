@@ -17,8 +17,7 @@ _spec.loader.exec_module(he)
 def _line(label, seed, head, returns, learner=0.0):
     s = he.summarise([(r, 1000, False) for r in returns])
     return {"label": label, "seed": seed, "head": head, "learner_return": learner, "eval_episodes": 5,
-            "head_mean": s["mean"], "head_se": s["se"], "episode_std": s["se"] * math.sqrt(len(returns)),
-            "head_falls": s["falls"], "head_returns": s["returns"], "teacher_mean": 0.0, "teacher_se": 0.0,
+            "head_mean": s["mean"], "head_se": s["se"], "head_falls": s["falls"], "head_returns": s["returns"], "teacher_mean": 0.0, "teacher_se": 0.0,
             "teacher_falls": 0}
 
 
