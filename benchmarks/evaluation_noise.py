@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssrl_core.tables import _mean_std
+from ssrl_core.tables import mean_std
 
 
 def trial_noise(record: dict) -> dict | None:
@@ -90,7 +90,7 @@ def render(noise: list[dict], skipped: list[str], source: str) -> str:
         for field in ("PER", "BWT"):
             r = row_noise(trials, field)
             cells += ["–"] * 4 if r is None else [
-                _mean_std(r["values"]), f"{r['rms_se']:.1f}", "–" if r["share"] is None else f"{r['share']:.2f}",
+                mean_std(r["values"]), f"{r['rms_se']:.1f}", "–" if r["share"] is None else f"{r['share']:.2f}",
                 f"{r['resolvable']:.1f}"]
         md.append(f"| {label} | {len(trials)} | " + " | ".join(cells) + " |\n")
     if skipped:

@@ -31,7 +31,7 @@ from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.tables import MIN_SEEDS, _mean_std, floor_means, resolved, seed_floors
+from ssrl_core.tables import MIN_SEEDS, floor_means, mean_std, resolved, seed_floors
 from ssrl_core.teachers import load_or_train
 
 
@@ -99,15 +99,15 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
     for label in rows:
         new, old = _per(out, label, "head_mean"), _per(out, label, "learner_return")
         first = label == rows[0]
-        md.append(f"| {label} | {len(new)} | {_mean_std(old)} | {_mean_std(new)} | "
+        md.append(f"| {label} | {len(new)} | {mean_std(old)} | {mean_std(new)} | "
                   f"{'' if first else _t(welch(old, first_old))} | {'' if first else _t(welch(new, first_new))} |\n")
     ceiling = [float(np.mean([next(r["teacher_mean"] for r in out if r["seed"] == s and r["head"] == h)
                               for h in sorted({r["head"] for r in out if r["seed"] == s})]))
                for s in sorted({r["seed"] for r in out})]
-    md.append(f"| *teachers μ_i on the new episodes (ceiling)* | {len(ceiling)} | | {_mean_std(ceiling)} | | "
+    md.append(f"| *teachers μ_i on the new episodes (ceiling)* | {len(ceiling)} | | {mean_std(ceiling)} | | "
               f"{_t(welch(ceiling, first_new))} |\n")
     for name, values in (floors or {}).items():
-        md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {_mean_std(values)} | | "
+        md.append(f"| *{name} (the learner's episodes)* | {len(values)} | {mean_std(values)} | | "
                   f"{_t(_floor_t(values, first_old))} | |\n")
     paired = sorted({(r["seed"], r["head"]) for r in out if r["label"] == rows[0]}
                     & {(r["seed"], r["head"]) for r in out if r["label"] == rows[1]}) if others else []

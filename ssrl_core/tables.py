@@ -413,7 +413,8 @@ def resolved(a: list[float], b: list[float]) -> float | None:
     return diff / se
 
 
-def _mean_std(values: list[float | None]) -> str:
+def mean_std(values: list[float | None]) -> str:
+    """A table cell: "mean ± sample std" of the values given (None left out), the value alone for one, – for none."""
     vals = [v for v in values if v is not None]
     if not vals:
         return "–"
@@ -577,7 +578,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             pb = f"{p[2 * col + 1]:.1f}" if p and col is not None and p[2 * col + 1] is not None else ""
             name_cell = f"*{label}*" if is_floor else label
             seed_pers = [] if is_floor else [f"{s}: {v:.1f}" for s, v in sorted(by_seed[label].items())]
-            md.append(f"| {name_cell} | {len(values)} | {_mean_std(values)} | {'–' if is_floor else _mean_std(bwt.get(label, []))} | "
+            md.append(f"| {name_cell} | {len(values)} | {mean_std(values)} | {'–' if is_floor else mean_std(bwt.get(label, []))} | "
                       f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} | {', '.join(seed_pers)} |\n")
             b = bwt.get(label, []) if not is_floor else []
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
