@@ -87,6 +87,9 @@ def test_grid_on_two_nodes_with_a_killed_worker_and_no_shared_folder(tmp_path, m
     short = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # Ray's socket paths must stay under 108 bytes
     temp = {"head": short / "head", "node2": short / "node2"}
     logs = [tmp_path / "head.log", tmp_path / "node2.log"]
+    # Ray 2.61 starts a cluster only with an authentication token (~/.ray/auth_token, shared by every node and the
+    # driver); --generate writes one where there is none, as a user setting up a cluster does first
+    subprocess.run([RAY, "get-auth-token", "--generate"], capture_output=True, check=True, timeout=60)
     head = _start(["--head", f"--port={port}", f"--temp-dir={temp['head']}", "--include-dashboard=false",
                    f"--ray-client-server-port={_free_port()}"], logs[0])
     nodes = [head]
