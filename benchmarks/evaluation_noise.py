@@ -14,7 +14,8 @@ Per row: mean ± std over seeds, the root mean square of its trials' standard er
 the variance over seeds that the evaluation alone would leave (rms s.e.² / std², capped nowhere: above
 1 the seeds agree more than their evaluation can tell), and the smallest difference from a row of the
 same evaluation noise that the tables' test (Welch's t > 2, n seeds a side) could resolve if the
-evaluation were the only noise, 2·√(2/n)·rms s.e. The tables and their evaluation are not changed:
+evaluation were the only noise, 2·√(2/n)·rms s.e.; beside them the teachers' ceiling and the tables' floors
+(zero action, uniform random, the data's mean episode; cached in ``--cache``). The tables and their evaluation are not changed:
 this is a diagnostic beside them.
 
     .venv/bin/python benchmarks/evaluation_noise.py --results benchmarks/results/machine-replicate --bags ant-dir/mr
@@ -29,7 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ssrl_core.tables import mean_std
+from ssrl_core.config import LearnConfig
+from ssrl_core.tables import floors, mean_std, teacher_sets
+
+
+def _se_of_mean(groups: list[np.ndarray]) -> float:
+    """The standard error of the mean over ``groups`` of each group's mean, the groups independent."""
+    return math.sqrt(sum(g.var(ddof=1) / len(g) for g in groups)) / len(groups)
 
 
 def trial_noise(record: dict) -> dict | None:
@@ -39,12 +46,11 @@ def trial_noise(record: dict) -> dict | None:
         return None
     last = len(matrix) - 1
     final = [np.asarray(episodes[last][i], float) for i in range(last + 1)]
-    per_se = math.sqrt(sum(e.var(ddof=1) / len(e) for e in final)) / len(final)
-    out = {"label": record["label"], "seed": record["config"]["seed"], "PER": record["PER"], "PER_se": per_se,
+    out = {"label": record["label"], "seed": record["config"]["seed"], "PER": record["PER"], "PER_se": _se_of_mean(final),
            "BWT": record["BWT"], "BWT_se": None, "episodes": len(final[0])}
     if last >= 1:
         losses = [np.asarray(episodes[i][i], float) - final[i] for i in range(last)]  # paired by reset seed
-        out["BWT_se"] = math.sqrt(sum(d.var(ddof=1) / len(d) for d in losses)) / last
+        out["BWT_se"] = _se_of_mean(losses)
     return out
 
 
@@ -66,8 +72,9 @@ def row_noise(trials: list[dict], field: str) -> dict | None:
             "resolvable": 2 * math.sqrt(2 / len(values)) * rms}
 
 
-def render(noise: list[dict], skipped: list[str], source: str) -> str:
-    """Markdown: a line per trial, then per row for PER and BWT."""
+def render(noise: list[dict], skipped: list[str], source: str, floor_rows: dict[str, list[float]] | None = None) -> str:
+    """Markdown: a line per trial, then per row for PER and BWT, beside ``floor_rows`` (name → PER-like values over
+    seeds: the teachers' ceiling and the tables' floors)."""
     labels = list(dict.fromkeys(t["label"] for t in noise))
     k = sorted({t["episodes"] for t in noise})
     md = [f"# Evaluation noise of the trials in `{source}`\n\n",
@@ -93,6 +100,8 @@ def render(noise: list[dict], skipped: list[str], source: str) -> str:
                 mean_std(r["values"]), f"{r['rms_se']:.1f}", "–" if r["share"] is None else f"{r['share']:.2f}",
                 f"{r['resolvable']:.1f}"]
         md.append(f"| {label} | {len(trials)} | " + " | ".join(cells) + " |\n")
+    for name, values in (floor_rows or {}).items():
+        md.append(f"| *{name}* | {len(values)} | {mean_std(values)} | " + " | ".join(["–"] * 7) + " |\n")
     if skipped:
         md.append("\nWithout the episodes' returns (written before the files kept them), left out: "
                   + ", ".join(skipped) + ".\n")
@@ -103,15 +112,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default="benchmarks/results/machine-replicate", help="trial result files (default: %(default)s)")
     ap.add_argument("--bags", default="ant-dir/mr", help="the trials' data folder, <family>/<quality> (default: %(default)s)")
+    ap.add_argument("--cache", default="runs/cache", help="where the tables' floors are kept (default: %(default)s)")
     ap.add_argument("--out", default="", help="Markdown file to write (default: print only)")
     args = ap.parse_args()
-    noise, skipped = [], []
+    noise, skipped, records = [], [], []
     for path in sorted(Path(args.results).glob("*.json")):
         try:
             record = json.loads(path.read_text())
             if record["bags"] != args.bags:
                 continue
             t = trial_noise(record)
+            records.append(record)
         except (ValueError, KeyError, TypeError, IndexError) as exc:
             raise SystemExit(f"{path}: not a trial result file ({type(exc).__name__}: {exc})") from None
         if t is None:
@@ -120,7 +131,12 @@ def main() -> None:
             noise.append(t)
     if not noise:
         raise SystemExit(f"{args.results}: no result file of {args.bags} keeps its episodes' returns")
-    report = render(noise, skipped, f"{args.results}, {args.bags}")
+    cfg = LearnConfig.from_dict(records[0]["config"])
+    ceiling = list(teacher_sets(records).values())
+    floor_rows = {**({"teachers μ_i on their own tasks (ceiling)": ceiling} if ceiling else {}),
+                  **floors(str(Path("bags") / args.bags), sorted({r["config"]["seed"] for r in records}), cfg.eval_episodes,
+                           cfg.max_episode_steps, args.cache)}
+    report = render(noise, skipped, f"{args.results}, {args.bags}", floor_rows)
     if args.out:
         Path(args.out).write_text(report)
         print(args.out)

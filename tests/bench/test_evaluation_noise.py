@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ssrl_core.config import LearnConfig
+
 _spec = importlib.util.spec_from_file_location(
     "evaluation_noise", Path(__file__).resolve().parents[2] / "benchmarks" / "evaluation_noise.py")
 en = importlib.util.module_from_spec(_spec)
@@ -20,8 +22,10 @@ _spec.loader.exec_module(en)
 def _record(episodes, label="A", seed=0):
     """A result file of two tasks whose matrix and PER/BWT follow from ``episodes`` (Eq. 14)."""
     matrix = [[None if e is None else float(np.mean(e)) for e in row] for row in episodes]
-    return {"label": label, "config": {"seed": seed}, "bags": "ant-dir/mr", "matrix": matrix, "episodes": episodes,
-            "PER": float(np.mean(matrix[-1])), "BWT": matrix[0][0] - matrix[1][0]}
+    config = LearnConfig.for_scale("smoke", "ant-dir", seed=seed).to_dict()
+    return {"label": label, "config": config, "bags": "ant-dir/mr", "matrix": matrix, "episodes": episodes,
+            "PER": float(np.mean(matrix[-1])), "BWT": matrix[0][0] - matrix[1][0],
+            "teachers": {"ant-dir-0": {"return": 7.0}, "ant-dir-1": {"return": 9.0}}}
 
 
 def test_per_standard_error_pools_the_heads_as_independent():
@@ -57,14 +61,19 @@ def test_row_noise_gives_the_evaluation_share_and_the_smallest_resolvable_differ
     assert en.row_noise([{"BWT": None, "BWT_se": None}], "BWT") is None  # Multitask has no BWT
 
 
-def test_report_names_the_files_left_out(tmp_path, monkeypatch, capsys):
+def test_report_names_the_files_left_out_and_shows_the_floors(tmp_path, monkeypatch, capsys):
     (tmp_path / "a.json").write_text(json.dumps(_record([[[1.0, 3.0], None], [[1.0, 3.0], [2.0, 6.0]]])))
     old = _record([[[1.0, 3.0], None], [[1.0, 3.0], [2.0, 6.0]]], label="B", seed=1)
     old["episodes"] = None
     (tmp_path / "b.json").write_text(json.dumps(old))
     monkeypatch.setattr(sys, "argv", ["evaluation_noise.py", "--results", str(tmp_path), "--out", str(tmp_path / "r.md")])
+    asked = []
+    monkeypatch.setattr(en, "floors", lambda bags, seeds, *a: asked.append((bags, seeds)) or {"zero action": [-5.0]})
     en.main()
     report = (tmp_path / "r.md").read_text()
+    assert asked == [("bags/ant-dir/mr", [0, 1])]  # the floors of every seed of the folder's files
+    assert "| *teachers μ_i on their own tasks (ceiling)* | 2 | 8.0 ± 0.0 |" in report  # a set per seed, each mean 8
+    assert "| *zero action* | 1 | -5.0 |" in report
     assert "| A | 0 | 3.0 | 1.1 | 0.0 | 0.0 |" in report  # head 1: sd 2.83 over 2 episodes, /2 heads
     assert "B seed 1 (`b.json`)" in report
 
