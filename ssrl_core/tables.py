@@ -396,6 +396,16 @@ def teacher_sets(results: list[dict[str, Any]]) -> dict[tuple[int, tuple[float, 
     return dict(sorted(sets.items()))
 
 
+CEILING = "teachers μ_i on their own tasks (ceiling)"
+
+
+def ceiling_row(results: list[dict[str, Any]]) -> dict[str, list[float]]:
+    """The teachers' ceiling as a floor row, ``{CEILING: each distinct set's mean}`` (:func:`teacher_sets`);
+    empty where no result file records its teachers."""
+    ceiling = list(teacher_sets(results).values())
+    return {CEILING: ceiling} if ceiling else {}
+
+
 MIN_SEEDS = 3
 """Fewest seeds of a row for it to take part in a resolved ordering."""
 
@@ -535,11 +545,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     own = against_rows(trials, results)
     per = {label: p for label, (p, _, _) in own.items()}
     bwt = {label: b for label, (_, b, _) in own.items()}
-    extra = dict(floor_rows or {})
+    extra = {**ceiling_row(results), **(floor_rows or {})}
     sets = teacher_sets(results)
-    ceiling = list(sets.values())
-    if ceiling:
-        extra = {"teachers μ_i on their own tasks (ceiling)": ceiling, **extra}
     set_seeds = [seed for seed, _ in sets]
     retrained = len({seed for seed in set_seeds if set_seeds.count(seed) > 1})
     everything = {**per, **extra}
@@ -588,8 +595,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
         md += _against_section(other_table, per, bwt, {t.key for t in trials}, other)
     per_task = per_task_rows(rows)
     n_tasks = len(results[0]["matrix"])
-    floors_by_task = ({"teachers μ_i on their own tasks (ceiling)": [float(np.mean([ret[i] for _, ret in sets]))
-                                                                     for i in range(n_tasks)]} if sets else {})
+    floors_by_task = ({CEILING: [float(np.mean([ret[i] for _, ret in sets])) for i in range(n_tasks)]}
+                      if sets else {})
     floors_by_task |= {k: v for k, v in (floor_tasks or {}).items() if len(v) == n_tasks}
     md += _per_task_section(per_task, floors_by_task)
     with open(out / f"{name}-tasks.csv", "w", newline="") as f:
