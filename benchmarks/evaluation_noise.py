@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ssrl_core.config import LearnConfig
-from ssrl_core.tables import ceiling_row, floors, mean_std
+from ssrl_core.tables import ceiling_row, floors, mean_std, teacher_sets
 
 
 def _se_of_mean(groups: list[np.ndarray]) -> float:
@@ -132,7 +132,7 @@ def main() -> None:
     if not noise:
         raise SystemExit(f"{args.results}: no result file of {args.bags} keeps its episodes' returns")
     cfg = LearnConfig.from_dict(records[0]["config"])
-    floor_rows = {**ceiling_row(records),
+    floor_rows = {**ceiling_row(teacher_sets(records)),
                   **floors(str(Path("bags") / args.bags), sorted({r["config"]["seed"] for r in records}), cfg.eval_episodes,
                            cfg.max_episode_steps, args.cache)}
     report = render(noise, skipped, f"{args.results}, {args.bags}", floor_rows)

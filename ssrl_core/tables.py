@@ -399,11 +399,10 @@ def teacher_sets(results: list[dict[str, Any]]) -> dict[tuple[int, tuple[float, 
 CEILING = "teachers μ_i on their own tasks (ceiling)"
 
 
-def ceiling_row(results: list[dict[str, Any]]) -> dict[str, list[float]]:
-    """The teachers' ceiling as a floor row, ``{CEILING: each distinct set's mean}`` (:func:`teacher_sets`);
-    empty where no result file records its teachers."""
-    ceiling = list(teacher_sets(results).values())
-    return {CEILING: ceiling} if ceiling else {}
+def ceiling_row(sets: dict[tuple[int, tuple[float, ...]], float]) -> dict[str, list[float]]:
+    """The teachers' ceiling as a floor row, ``{CEILING: each distinct set's mean}``, from
+    :func:`teacher_sets`; empty where no result file records its teachers."""
+    return {CEILING: list(sets.values())} if sets else {}
 
 
 MIN_SEEDS = 3
@@ -545,8 +544,8 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
     own = against_rows(trials, results)
     per = {label: p for label, (p, _, _) in own.items()}
     bwt = {label: b for label, (_, b, _) in own.items()}
-    extra = {**ceiling_row(results), **(floor_rows or {})}
     sets = teacher_sets(results)
+    extra = {**ceiling_row(sets), **(floor_rows or {})}
     set_seeds = [seed for seed, _ in sets]
     retrained = len({seed for seed in set_seeds if set_seeds.count(seed) > 1})
     everything = {**per, **extra}
