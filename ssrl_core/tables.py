@@ -24,6 +24,7 @@ import math
 import os
 import platform
 import time
+from collections import Counter
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -523,6 +524,16 @@ def _per_task_section(per_task: dict[str, dict[str, list[float | None]]],
     return md
 
 
+def _cpus(results: list[dict[str, Any]]) -> str:
+    """The paragraph naming the CPUs the trials ran on (their files' ``cpu``), and warning when there are several."""
+    counts = Counter(r.get("cpu") or "not recorded" for r in results)
+    named = ", ".join(f"{cpu} ({n} trial{'s' if n > 1 else ''})" for cpu, n in sorted(counts.items()))
+    if len(counts) == 1:
+        return f"Trials ran on: {named}.\n\n"
+    return (f"**The trials ran on {len(counts)} CPU types**: {named}. Another CPU trains another policy from the same "
+            "key, so rows compare only where one CPU type ran them all.\n\n")
+
+
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,
                 floor_rows: dict[str, list[float]] | None = None,
                 against: dict[str, dict[str, tuple[list[float], list[float], set[str]]]] | None = None,
@@ -562,6 +573,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
           + (f" The teachers' row counts each distinct set of teachers: {retrained} seed(s) were distilled from "
              f"teachers retrained on another machine (same key, other returns), so its count exceeds the seeds'."
              if retrained else "") + "\n\n",
+          _cpus(results),
           "| method | seeds | PER ↑ | BWT ↓ | PER resolved above | BWT resolved below | paper PER | paper BWT | PER per seed |\n"
           "|---|---:|---:|---:|---|---|---:|---:|---|\n"]
     with open(out / f"{name}.csv", "w", newline="") as f:

@@ -235,3 +235,15 @@ def test_the_per_task_section_splits_per_and_bwt_by_head(tmp_path):
     assert {(r["row"], r["kind"], r["task"]): r["mean"] for r in rows}[("SS-RL", "lost", "0")] == "5.0"
     assert {(r["row"], r["kind"], r["task"]): r["mean"] for r in rows}[("Multitask", "lost", "0")] == ""
     assert [r["row"] for r in rows if r["floor"] == "1"] == ["teachers μ_i on their own tasks (ceiling)"] * 2 + ["zero action"] * 2
+
+
+def test_a_table_names_the_cpus_its_trials_ran_on_and_warns_when_they_differ(tmp_path):
+    def result(cpu: str | None) -> dict:
+        return {"family": "cheetah-vel", "PER": 1.0, "BWT": 0.0, "matrix": [[1.0]], "curves": {"t": [[0, 1.0]]},
+                **({"cpu": cpu} if cpu else {})}
+
+    trials = [_table_trial(tmp_path, "a", s) for s in range(3)]
+    one = write_table("methods", trials, [result("X (family 1, model 2, avx2)")] * 3, tmp_path, "one").read_text()
+    assert "Trials ran on: X (family 1, model 2, avx2) (3 trials)." in one and "CPU types" not in one
+    mixed = write_table("methods", trials, [result("X"), result("Y"), result(None)], tmp_path, "mixed").read_text()
+    assert "**The trials ran on 3 CPU types**: X (1 trial), Y (1 trial), not recorded (1 trial)." in mixed
