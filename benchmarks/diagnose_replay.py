@@ -51,6 +51,7 @@ from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records, task_floors
 from ssrl_core.policy import MultiHeadPolicy, relative_drift
 from ssrl_core.selection import nearest_distance
+from ssrl_core.tables import trial_files
 from ssrl_core.teachers import load_or_train
 
 
@@ -163,7 +164,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = [r.strip() for r in args.rows.split("|")]
-    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
+    records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
     floors: dict[tuple[str, int], list[dict[str, float]]] = {}

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ssrl_core.config import LearnConfig
-from ssrl_core.tables import ceiling_row, floors, mean_std, teacher_sets
+from ssrl_core.tables import ceiling_row, floors, mean_std, teacher_sets, trial_files
 
 
 def _se_of_mean(groups: list[np.ndarray]) -> float:
@@ -116,7 +116,7 @@ def main() -> None:
     ap.add_argument("--out", default="", help="Markdown file to write (default: print only)")
     args = ap.parse_args()
     noise, skipped, records = [], [], []
-    for path in sorted(Path(args.results).glob("*.json")):
+    for path in trial_files(args.results):
         try:
             record = json.loads(path.read_text())
             if record["bags"] != args.bags:

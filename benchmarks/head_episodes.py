@@ -30,8 +30,9 @@ from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
+from ssrl_core.metrics import per_bwt
 from ssrl_core.policy import MultiHeadPolicy
-from ssrl_core.tables import MIN_SEEDS, floor_means, mean_std, resolved, seed_floors
+from ssrl_core.tables import MIN_SEEDS, floor_means, mean_std, resolved, seed_floors, trial_files
 from ssrl_core.teachers import load_or_train
 
 
@@ -73,7 +74,10 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
     seed, over the learner's episodes); the first two rows seed by seed; per trial PER and the standard error its
     evaluation leaves."""
     rows = [label for label in rows if any(r["label"] == label for r in out)]
-    md = [f"| row | seed | head | learner's return (its {out[0]['eval_episodes'] if out else '?'} episodes) | "
+    after = sorted({r["after_task"] for r in out if r.get("after_task") is not None})
+    md = [f"π as it was at the end of task {', '.join(map(str, after))}, not the final π: the learner's returns are "
+          "a[K][i], and a row's PER below is their mean over heads 0..K, not Eq. 14's final row.\n\n"] if after else []
+    md += [f"| row | seed | head | learner's return (its {out[0]['eval_episodes'] if out else '?'} episodes) | "
           f"return over {episodes} new episodes ± s.e. | falls | μ_i on them ± s.e. | μ_i's falls |\n",
           "|---|---:|---:|---:|---:|---:|---:|---:|\n"]
     md += [f"| {r['label']} | {r['seed']} | {r['head']} | {r['learner_return']:.1f} | {r['head_mean']:.1f} ± {r['head_se']:.1f} | "
@@ -138,6 +142,49 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
     return "".join(md)
 
 
+def trial_matrices(out: list[dict], field: str) -> dict[tuple[str, int], list[list[float | None]]]:
+    """Per (row, seed), a[K][i] (Eq. 14) from the lines of the final π (``after_task`` None: row N) and of π after
+    tasks K < N (``--after-task K``); ``field`` ``head_mean`` reads the new episodes, ``learner_return`` the learner's.
+    Entries no line gives are None."""
+    matrices: dict[tuple[str, int], list[list[float | None]]] = {}
+    for label, seed in {(r["label"], r["seed"]) for r in out}:
+        lines = [r for r in out if r["label"] == label and r["seed"] == seed]
+        n = max(r["head"] for r in lines) + 1
+        m: list[list[float | None]] = [[None] * n for _ in range(n)]
+        for r in lines:
+            m[n - 1 if r.get("after_task") is None else r["after_task"]][r["head"]] = r[field]
+        matrices[(label, seed)] = m
+    return matrices
+
+
+def render_bwt(out: list[dict], rows: list[str], episodes: int) -> str:
+    """Markdown: per trial and per row (mean ± std over seeds, Welch's t against the first row), BWT (Eq. 14) from
+    the learner's episodes and from the new ones, where the lines hold a[n][n] of every n < N (π after each task)."""
+    new, old = trial_matrices(out, "head_mean"), trial_matrices(out, "learner_return")
+    bwt: dict[str, list[tuple[int, float, float]]] = {}
+    for (label, seed), m in sorted(new.items()):
+        if all(v is not None for v in m[-1]):
+            b_new, b_old = per_bwt(m)[1], per_bwt(old[(label, seed)])[1]
+            if b_new is not None and b_old is not None:
+                bwt.setdefault(label, []).append((seed, b_old, b_new))
+    rows = [label for label in rows if label in bwt]
+    if not rows:
+        return ""
+    md = [f"\nBWT (Eq. 14: the mean over n < N of a[n][n] − a[N][n]; lower is less forgetting) from the learner's "
+          f"episodes and from the {episodes} new ones (π after each task rolled out again); t: Welch's t over seeds "
+          f"(3 a side), the row minus {rows[0]}. A row without π after each task (Multitask) has none.\n\n"
+          "| row | seeds | BWT, learner | BWT, new episodes | t, learner | t, new episodes | per seed (learner → new) |\n"
+          "|---|---:|---:|---:|---:|---:|---|\n"]
+    first_old, first_new = [b for _, b, _ in bwt[rows[0]]], [b for _, _, b in bwt[rows[0]]]
+    for label in rows:
+        o, n = [b for _, b, _ in bwt[label]], [b for _, _, b in bwt[label]]
+        first = label == rows[0]
+        md.append(f"| {label} | {len(n)} | {mean_std(o)} | {mean_std(n)} | {'' if first else _t(welch(o, first_old))} | "
+                  f"{'' if first else _t(welch(n, first_new))} | "
+                  + ", ".join(f"{s}: {b:.1f} → {c:.1f}" for s, b, c in bwt[label]) + " |\n")
+    return "".join(md)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", default="SS-RL|SS-RL+ (jittered replay; not the paper's)",
@@ -150,22 +197,28 @@ def main() -> None:
                     help="episode k resets with seed*1000 + offset + k; the learner's are offset 0 (default: %(default)s)")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
     ap.add_argument("--name", default="", help="file name stem (default: head-episodes-<family>-<quality>)")
+    ap.add_argument("--after-task", type=int, default=None,
+                    help="roll out π as it was at the end of task K (the run's task<K>-phase3.pt) and its heads 0..K, "
+                         "beside the learner's a[K][i]: whether a head's return right after its own task (the a[i][i] "
+                         "of BWT, Eq. 14) is the policy or its few episodes (default: the final π)")
     ap.add_argument("--from-json", default="",
                     help="rewrite the report from these runs' JSON files (comma-separated; rows as --rows), rolling nothing "
-                         "out; to --out/--name, or beside the first file without --name")
+                         "out; to --out/--name, or beside the first file without --name. Given the final π's file and "
+                         "--after-task files, it reports on the final π and adds BWT from the new episodes")
     args = ap.parse_args()
     rows = [r.strip() for r in args.rows.split("|")]
-    records = [json.loads(p.read_text()) for p in sorted(Path(args.results).glob("*.json"))]
+    records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     bags = str(Path("bags") / args.bags)
 
     def floors_of(out: list[dict]) -> dict[str, list[float]] | None:
-        """The tables' floors of the seeds in ``out`` (cached in ``--cache``), from the trials' evaluation settings."""
+        """The tables' floors of the seeds in ``out`` (cached in ``--cache``), from the trials' evaluation settings,
+        over the tasks of the heads in ``out`` (all of them for the final π; 0..K with ``--after-task K``)."""
         if not out or not records:
             return None
         cfg = LearnConfig.from_dict(records[0]["config"])
-        return floor_means(seed_floors(bags, sorted({r["seed"] for r in out}), cfg.eval_episodes, cfg.max_episode_steps,
-                                       args.cache))
+        per_seed = seed_floors(bags, sorted({r["seed"] for r in out}), cfg.eval_episodes, cfg.max_episode_steps, args.cache)
+        return floor_means([tasks[:max(r["head"] for r in out) + 1] for tasks in per_seed])
 
     if args.from_json:
         files = [Path(f) for f in args.from_json.split(",")]
@@ -174,7 +227,10 @@ def main() -> None:
                 > len({line["seed"] for line in out}):
             ap.error(f"{args.from_json}: the files roll out different episodes; their heads do not compare")
         target = Path(args.out) / f"{args.name}.md" if args.name else files[0].with_suffix(".md")
-        target.write_text(render(out, rows, out[0]["episodes"] if out else 0, floors_of(out)))
+        final = [line for line in out if line.get("after_task") is None]
+        episodes = out[0]["episodes"] if out else 0
+        target.write_text(render(final or out, rows, episodes, floors_of(final or out))
+                          + (render_bwt(out, rows, episodes) if final and len(final) < len(out) else ""))
         print(target)
         return
     if args.episodes < 2:
@@ -186,13 +242,14 @@ def main() -> None:
     teachers: dict[str, dict] = {}  # a teacher is shared by every row of its seed
     out = []
     for rec in sorted(records, key=lambda r: (rows.index(r["label"]), r["config"]["seed"])):
-        run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
-        if not run.exists():
-            print(f"{rec['label']} seed {rec['config']['seed']}: no run directory {run.parent.parent}; skipped", flush=True)
+        last = len(rec["matrix"]) - 1 if args.after_task is None else args.after_task
+        ckpt = "latest.pt" if args.after_task is None else f"task{last}-phase3.pt"
+        run = Path(args.cache) / rec["key"] / "checkpoints" / ckpt
+        if last >= len(rec["matrix"]) or not run.exists():
+            print(f"{rec['label']} seed {rec['config']['seed']}: no {run} (or no task {last}); skipped", flush=True)
             continue
         cfg = LearnConfig.from_dict(rec["config"])
         policy = MultiHeadPolicy.from_checkpoint_state(load_checkpoint(run)["policy"])
-        last = len(rec["matrix"]) - 1
         start = cfg.seed * 1000 + args.offset
         for i in range(last + 1):
             teacher = load_or_train(Path(args.cache) / "teachers", data[i], seq[i], cfg)
@@ -206,7 +263,8 @@ def main() -> None:
                         "eval_episodes": cfg.eval_episodes, "head_mean": head["mean"], "head_se": head["se"],
                         "head_falls": head["falls"],
                         "head_returns": head["returns"], "teacher_mean": t["mean"], "teacher_se": t["se"],
-                        "teacher_falls": t["falls"], "episodes": args.episodes, "first_reset_seed": start})
+                        "teacher_falls": t["falls"], "episodes": args.episodes, "first_reset_seed": start,
+                        "after_task": args.after_task})
             print(f"{rec['label']} seed {cfg.seed} head {i}: {head['mean']:.1f} ± {head['se']:.1f} "
                   f"(learner {rec['matrix'][last][i]:.1f}; μ_{i} {t['mean']:.1f})", flush=True)
     Path(args.out).mkdir(parents=True, exist_ok=True)

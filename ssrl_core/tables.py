@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import platform
+import re
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -147,6 +148,12 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
 
 def _result_file(results_dir: str | Path, trial: Trial) -> Path:
     return Path(results_dir) / f"{trial.key}.json"
+
+
+def trial_files(results_dir: str | Path) -> list[Path]:
+    """The trial result files of ``results_dir``, sorted: those named ``<key>.json`` (:attr:`Trial.key`, 16 hex
+    digits), and not the reports and diagnostics kept beside them."""
+    return sorted(p for p in Path(results_dir).glob("*.json") if re.fullmatch(r"[0-9a-f]{16}", p.stem))
 
 
 def existing_results(trials: list[Trial], results_dir: str | Path) -> tuple[list[Trial], list[dict[str, Any]]]:

@@ -62,10 +62,10 @@ def test_row_noise_gives_the_evaluation_share_and_the_smallest_resolvable_differ
 
 
 def test_report_names_the_files_left_out_and_shows_the_floors(tmp_path, monkeypatch, capsys):
-    (tmp_path / "a.json").write_text(json.dumps(_record([[[1.0, 3.0], None], [[1.0, 3.0], [2.0, 6.0]]])))
+    (tmp_path / "000000000000000a.json").write_text(json.dumps(_record([[[1.0, 3.0], None], [[1.0, 3.0], [2.0, 6.0]]])))
     old = _record([[[1.0, 3.0], None], [[1.0, 3.0], [2.0, 6.0]]], label="B", seed=1)
     old["episodes"] = None
-    (tmp_path / "b.json").write_text(json.dumps(old))
+    (tmp_path / "000000000000000b.json").write_text(json.dumps(old))
     monkeypatch.setattr(sys, "argv", ["evaluation_noise.py", "--results", str(tmp_path), "--out", str(tmp_path / "r.md")])
     asked = []
     monkeypatch.setattr(en, "floors", lambda bags, seeds, *a: asked.append((bags, seeds)) or {"zero action": [-5.0]})
@@ -75,11 +75,12 @@ def test_report_names_the_files_left_out_and_shows_the_floors(tmp_path, monkeypa
     assert "| *teachers μ_i on their own tasks (ceiling)* | 2 | 8.0 ± 0.0 |" in report  # a set per seed, each mean 8
     assert "| *zero action* | 1 | -5.0 |" in report
     assert "| A | 0 | 3.0 | 1.1 | 0.0 | 0.0 |" in report  # head 1: sd 2.83 over 2 episodes, /2 heads
-    assert "B seed 1 (`b.json`)" in report
+    assert "B seed 1 (`000000000000000b.json`)" in report
 
 
 def test_a_file_that_is_not_a_result_names_itself(tmp_path, monkeypatch):
-    (tmp_path / "bad.json").write_text("{not json")
+    (tmp_path / "replay-diagnostics-ant-dir-mr.json").write_text("[]")  # a report beside the trials: not read
+    (tmp_path / "00000000000000ba.json").write_text("{not json")
     monkeypatch.setattr(sys, "argv", ["evaluation_noise.py", "--results", str(tmp_path)])
-    with pytest.raises(SystemExit, match="bad.json: not a trial result file"):
+    with pytest.raises(SystemExit, match="00000000000000ba.json: not a trial result file"):
         en.main()

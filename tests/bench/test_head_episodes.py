@@ -77,3 +77,27 @@ def test_the_per_row_table_sets_the_rows_beside_the_teachers_and_the_floors():
     assert f"| *teachers μ_i on the new episodes (ceiling)* | 3 | | 201.0 ± 1.0 | | {t:+.2f} |" in lines
     assert "| *zero action (the learner's episodes)* | 3 | 50.0 ± 0.0 | | +inf | |" in lines  # exact both sides, as the tables
     assert "| *data, mean episode (the learner's episodes)* | 1 | 10.0 | | +inf | |" in lines  # a constant takes part
+
+
+def test_a_report_of_pi_after_task_k_says_so_and_the_final_one_does_not():
+    final = [_line("A", 0, h, [1.0, 2.0]) for h in range(2)]
+    assert not he.render(final, ["A"], 2).startswith("π as it was")
+    after = [{**line, "after_task": 1} for line in final]
+    assert he.render(after, ["A"], 2).startswith("π as it was at the end of task 1, not the final π")
+
+
+def test_bwt_from_the_new_episodes_reads_the_diagonal_from_pi_after_each_task():
+    out = []
+    for label, drop in (("A", 10.0), ("B", 0.0)):
+        for s in range(3):
+            out.append({**_line(label, s, 0, [100.0 + drop + s, 100.0 + drop + s], learner=500.0), "after_task": 0})
+            out += [{**_line(label, s, h, [100.0 + s, 100.0 + s], learner=100.0), "after_task": None} for h in range(2)]
+    out.append({**_line("C", 0, 0, [1.0, 1.0]), "after_task": None})  # no π after task 0: no BWT
+    report = he.render_bwt(out, ["A", "B", "C"], 2)
+    lines = report.splitlines()
+    a = [ln for ln in lines if ln.startswith("| A | 3 | ")][0]
+    assert a.startswith("| A | 3 | 400.0 ± 0.0 | 10.0 ± 0.0 |")  # learner: 500 − 100; new: (110 + s) − (100 + s)
+    b = [ln for ln in lines if ln.startswith("| B | 3 | ")][0]
+    assert b.startswith("| B | 3 | 400.0 ± 0.0 | 0.0 ± 0.0 | +0.00 | -inf |")
+    assert not [ln for ln in lines if ln.startswith("| C |")]
+    assert he.render_bwt([ln for ln in out if ln["after_task"] is None], ["A"], 2) == ""

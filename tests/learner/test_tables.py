@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from ssrl_core.config import TD3BCConfig
-from ssrl_core.tables import TABLES, Trial, against_rows, floors, grid, resolved, run_grid, teacher_sets, trial_summary, write_table
+from ssrl_core.tables import (TABLES, Trial, against_rows, floors, grid, resolved, run_grid, teacher_sets, trial_files,
+                               trial_summary, write_table)
 from tests.learner.synthetic import move_folder_once_read, write_task_folder
 
 
@@ -247,3 +248,10 @@ def test_a_table_names_the_cpus_its_trials_ran_on_and_warns_when_they_differ(tmp
     assert "Trials ran on: X (family 1, model 2, avx2) (3 trials)." in one and "CPU types" not in one
     mixed = write_table("methods", trials, [result("X"), result("Y"), result(None)], tmp_path, "mixed").read_text()
     assert "**The trials ran on 3 CPU types**: X (1 trial), Y (1 trial), not recorded (1 trial)." in mixed
+
+
+def test_trial_files_are_the_key_named_files_only(tmp_path):
+    for name in ("0123456789abcdef.json", "fedcba9876543210.json", "replay-diagnostics-walker-dir-mr.json",
+                 "0123456789ABCDEF.json", "0123456789abcde.json", "README.md"):
+        (tmp_path / name).write_text("[]")
+    assert [p.name for p in trial_files(tmp_path)] == ["0123456789abcdef.json", "fedcba9876543210.json"]
