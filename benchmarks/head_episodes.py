@@ -12,6 +12,10 @@ rows, seed by seed, Welch's t over the episodes; and the standard error that the
 few episodes leave in each trial's PER. The learner's own evaluation is not changed:
 this is a diagnostic beside it.
 
+With ``--after-task K`` it rolls out π as it was at the end of task K instead (the run's
+``task<K>-phase3.pt``), heads 0..K: a[K][i] over new episodes. ``--from-json`` given the final π's file
+and those of K = 0..N-1 then adds BWT (Eq. 14) from the new episodes beside the learner's.
+
     .venv/bin/python benchmarks/head_episodes.py --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)" \\
         --bags ant-dir/mr --results benchmarks/results/machine-replicate --name head-episodes-ant-dir-mr-amd
 """
@@ -161,9 +165,10 @@ def render_bwt(out: list[dict], rows: list[str], episodes: int) -> str:
     """Markdown: per trial and per row (mean ± std over seeds, Welch's t against the first row), BWT (Eq. 14) from
     the learner's episodes and from the new ones, where the lines hold a[n][n] of every n < N (π after each task)."""
     new, old = trial_matrices(out, "head_mean"), trial_matrices(out, "learner_return")
+    final = {(r["label"], r["seed"]) for r in out if r.get("after_task") is None}
     bwt: dict[str, list[tuple[int, float, float]]] = {}
     for (label, seed), m in sorted(new.items()):
-        if all(v is not None for v in m[-1]):
+        if (label, seed) in final and all(v is not None for v in m[-1]):
             b_new, b_old = per_bwt(m)[1], per_bwt(old[(label, seed)])[1]
             if b_new is not None and b_old is not None:
                 bwt.setdefault(label, []).append((seed, b_old, b_new))

@@ -93,11 +93,13 @@ def test_bwt_from_the_new_episodes_reads_the_diagonal_from_pi_after_each_task():
             out.append({**_line(label, s, 0, [100.0 + drop + s, 100.0 + drop + s], learner=500.0), "after_task": 0})
             out += [{**_line(label, s, h, [100.0 + s, 100.0 + s], learner=100.0), "after_task": None} for h in range(2)]
     out.append({**_line("C", 0, 0, [1.0, 1.0]), "after_task": None})  # no π after task 0: no BWT
-    report = he.render_bwt(out, ["A", "B", "C"], 2)
+    out += [{**_line("D", s, h, [1.0, 1.0]), "after_task": k} for s in range(3) for k in range(2)
+            for h in range(k + 1)]  # π after tasks 0 and 1 but no final π: no BWT
+    report = he.render_bwt(out, ["A", "B", "C", "D"], 2)
     lines = report.splitlines()
     a = [ln for ln in lines if ln.startswith("| A | 3 | ")][0]
     assert a.startswith("| A | 3 | 400.0 ± 0.0 | 10.0 ± 0.0 |")  # learner: 500 − 100; new: (110 + s) − (100 + s)
     b = [ln for ln in lines if ln.startswith("| B | 3 | ")][0]
     assert b.startswith("| B | 3 | 400.0 ± 0.0 | 0.0 ± 0.0 | +0.00 | -inf |")
-    assert not [ln for ln in lines if ln.startswith("| C |")]
+    assert not [ln for ln in lines if ln.startswith(("| C |", "| D |"))]
     assert he.render_bwt([ln for ln in out if ln["after_task"] is None], ["A"], 2) == ""
