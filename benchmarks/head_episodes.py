@@ -90,7 +90,7 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
         return "".join(md)
     others = rows[1:]
     md.append(f"\nPer head, means over seeds of the {episodes}-episode returns (the learner's means in brackets)"
-              + (f"; t: Welch's t over seeds (3 a side), the row named minus {rows[0]}" if others else "") + ".\n\n")
+              + (f"; t: Welch's t over seeds (at least 3 seeds a side), the row named minus {rows[0]}" if others else "") + ".\n\n")
     md.append("| head | " + " | ".join(rows) + "".join(f" | t, {o}" for o in others) + " |\n")
     md.append("|---:|" + "---:|" * (len(rows) + len(others)) + "\n")
     for h in sorted({r["head"] for r in out}):
@@ -101,7 +101,7 @@ def render(out: list[dict], rows: list[str], episodes: int, floors: dict[str, li
         md.append(f"| {h} | " + " | ".join(cells) + "".join(f" | {_t(welch(means[o], means[rows[0]]))}" for o in others)
                   + " |\n")
     md.append(f"\nPer row, PER over seeds (mean ± std) from the learner's episodes and from the {episodes} new ones"
-              + (f"; t: Welch's t over seeds (3 a side), the row minus {rows[0]}" if others else "") + ".\n\n"
+              + (f"; t: Welch's t over seeds (at least 3 seeds a side), the row minus {rows[0]}" if others else "") + ".\n\n"
               "| row | seeds | PER, learner | PER, new episodes | t, learner | t, new episodes |\n|---|---:|---:|---:|---:|---:|\n")
     first_new, first_old = _per(out, rows[0], "head_mean"), _per(out, rows[0], "learner_return")
     for label in rows:
@@ -177,7 +177,7 @@ def render_bwt(out: list[dict], rows: list[str], episodes: int) -> str:
         return ""
     md = [f"\nBWT (Eq. 14: the mean over n < N of a[n][n] − a[N][n]; lower is less forgetting) from the learner's "
           f"episodes and from the {episodes} new ones (π after each task rolled out again); t: Welch's t over seeds "
-          f"(3 a side), the row minus {rows[0]}. A row without π after each task (Multitask) has none.\n\n"
+          f"(at least 3 seeds a side), the row minus {rows[0]}. A row without π after each task (Multitask) has none.\n\n"
           "| row | seeds | BWT, learner | BWT, new episodes | t, learner | t, new episodes | per seed (learner → new) |\n"
           "|---|---:|---:|---:|---:|---:|---|\n"]
     first_old, first_new = [b for _, b, _ in bwt[rows[0]]], [b for _, _, b in bwt[rows[0]]]
@@ -197,6 +197,8 @@ def main() -> None:
     ap.add_argument("--bags", default="ant-dir/mr", help="the data folder of the trials, <family>/<quality> (default: %(default)s)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files (default: %(default)s)")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers (default: %(default)s)")
+    ap.add_argument("--seeds", default="", help="roll out only the trials of these seeds, comma-separated, so that a "
+                                                 "seed added later joins the others through --from-json (default: all)")
     ap.add_argument("--episodes", type=int, default=20, help="new episodes per head (default: %(default)s)")
     ap.add_argument("--offset", type=int, default=100,
                     help="episode k resets with seed*1000 + offset + k; the learner's are offset 0 (default: %(default)s)")
@@ -214,6 +216,12 @@ def main() -> None:
     rows = [r.strip() for r in args.rows.split("|")]
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
+    if args.seeds:
+        try:
+            seeds = {int(x) for x in args.seeds.split(",")}
+        except ValueError:
+            ap.error(f"--seeds {args.seeds!r}: not a comma-separated list of integers")
+        records = [r for r in records if r["config"]["seed"] in seeds]
     bags = str(Path("bags") / args.bags)
 
     def floors_of(out: list[dict]) -> dict[str, list[float]] | None:
