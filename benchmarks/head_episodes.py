@@ -34,7 +34,7 @@ from ssrl_core.bag import load_task_folder
 from ssrl_core.checkpoint import load_checkpoint
 from ssrl_core.config import LearnConfig
 from ssrl_core.evaluate import episode_records
-from ssrl_core.metrics import per_bwt
+from ssrl_core.metrics import head_losses, per_bwt
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tables import MIN_SEEDS, floor_means, mean_std, resolved, seed_floors, trial_files
 from ssrl_core.teachers import load_or_train
@@ -187,6 +187,32 @@ def render_bwt(out: list[dict], rows: list[str], episodes: int) -> str:
         md.append(f"| {label} | {len(n)} | {mean_std(o)} | {mean_std(n)} | {'' if first else _t(welch(o, first_old))} | "
                   f"{'' if first else _t(welch(n, first_new))} | "
                   + ", ".join(f"{s}: {b:.1f} → {c:.1f}" for s, b, c in bwt[label]) + " |\n")
+    return "".join(md) + render_head_losses(new, old, rows, bwt)
+
+
+def render_head_losses(new: dict, old: dict, rows: list[str], bwt: dict[str, list[tuple[int, float, float]]]) -> str:
+    """Markdown: BWT split by old head, per row (means over seeds, new episodes with the learner's in brackets; Welch's
+    t of the new episodes against the first row) and per trial (learner → new): which heads a row's forgetting is."""
+    seeds = {label: [s for s, _, _ in bwt[label]] for label in rows}
+    loss_new = {label: [head_losses(new[(label, s)]) for s in seeds[label]] for label in rows}
+    loss_old = {label: [head_losses(old[(label, s)]) for s in seeds[label]] for label in rows}
+    heads = min(len(v[0]) for v in loss_new.values())
+    md = [f"\nBWT by old head: a[n][n] − a[N][n], means over seeds from the new episodes (the learner's in brackets); "
+          f"t: Welch's t over seeds (at least 3 seeds a side) of the new episodes' losses, the row minus {rows[0]}.\n\n"
+          "| row | " + " | ".join(f"lost {n}" for n in range(heads)) + " | "
+          + " | ".join(f"t, lost {n}" for n in range(heads)) + " |\n"
+          "|---|" + "---:|" * (2 * heads) + "\n"]
+    for label in rows:
+        cells = [f"{np.mean([v[n] for v in loss_new[label]]):.1f} ({np.mean([v[n] for v in loss_old[label]]):.1f})"
+                 for n in range(heads)]
+        ts = ["" if label == rows[0] else _t(welch([v[n] for v in loss_new[label]], [v[n] for v in loss_new[rows[0]]]))
+              for n in range(heads)]
+        md.append(f"| {label} | " + " | ".join(cells) + " | " + " | ".join(ts) + " |\n")
+    md.append("\nPer trial, each old head's loss, the learner's episodes → the new ones.\n\n"
+              "| row | seed | " + " | ".join(f"lost {n}" for n in range(heads)) + " |\n|---|---:|" + "---:|" * heads + "\n")
+    for label in rows:
+        for s, lo, ln in zip(seeds[label], loss_old[label], loss_new[label]):
+            md.append(f"| {label} | {s} | " + " | ".join(f"{lo[n]:.1f} → {ln[n]:.1f}" for n in range(heads)) + " |\n")
     return "".join(md)
 
 

@@ -18,10 +18,17 @@ def per_bwt(matrix: list[list[float | None]]) -> tuple[float, float | None]:
     if any(v is None for v in last[:n]):
         raise ValueError("the last row of the matrix must hold every task's return")
     per = float(np.mean([last[j] for j in range(n)]))
-    if n < 2 or any(matrix[j][j] is None for j in range(n - 1)):
+    losses = head_losses(matrix)
+    if n < 2 or any(v is None for v in losses):
         return per, None
-    bwt = float(np.mean([matrix[j][j] - last[j] for j in range(n - 1)]))
-    return per, bwt
+    return per, float(np.mean(losses))
+
+
+def head_losses(matrix: list[list[float | None]]) -> list[float | None]:
+    """Eq. (14)'s BWT terms: each old head's return right after its own task minus its final one, a[n][n] − a[N][n]
+    for n < N; None where either is not evaluated."""
+    last = matrix[-1]
+    return [None if matrix[n][n] is None or last[n] is None else matrix[n][n] - last[n] for n in range(len(matrix) - 1)]
 
 
 def matrix_markdown(matrix: list[list[float | None]], names: list[str]) -> str:

@@ -37,7 +37,7 @@ from ssrl_core.bag import folder_family
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
 from ssrl_core.machine import cpu_model
-from ssrl_core.metrics import plot_method_curves
+from ssrl_core.metrics import head_losses, plot_method_curves
 
 log = logging.getLogger(__name__)
 
@@ -501,14 +501,11 @@ def per_task_rows(rows: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, 
     """Eq. (14) per task, means over a row's seeds: ``final`` = head i's return after the last task, a[N][i] (PER is
     their mean); ``lost`` = an old head's return right after its own task minus its final one, a[i][i] − a[N][i]
     (BWT is their mean); None where not evaluated (Multitask has no a[i][i])."""
-    def lost(m: list[list[float | None]], i: int) -> float | None:
-        return None if m[i][i] is None or m[-1][i] is None else m[i][i] - m[-1][i]
-
     out = {}
     for label, rs in rows.items():
         n = len(rs[0]["matrix"])
         out[label] = {"final": [_mean_of([r["matrix"][-1][i] for r in rs]) for i in range(n)],
-                      "lost": [_mean_of([lost(r["matrix"], i) for r in rs]) for i in range(n - 1)]}
+                      "lost": [_mean_of([head_losses(r["matrix"])[i] for r in rs]) for i in range(n - 1)]}
     return out
 
 

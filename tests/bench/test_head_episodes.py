@@ -103,3 +103,20 @@ def test_bwt_from_the_new_episodes_reads_the_diagonal_from_pi_after_each_task():
     assert b.startswith("| B | 3 | 400.0 ± 0.0 | 0.0 ± 0.0 | +0.00 | -inf |")
     assert not [ln for ln in lines if ln.startswith(("| C |", "| D |"))]
     assert he.render_bwt([ln for ln in out if ln["after_task"] is None], ["A"], 2) == ""
+
+
+def test_bwt_by_old_head_splits_the_row_mean_into_each_heads_loss():
+    out = []
+    for label, drops in (("A", (30.0, 0.0)), ("B", (0.0, 12.0))):
+        for s in range(3):
+            for k, drop in enumerate(drops):  # π after task k: head k scores 100 + drop, later heads are not rolled out
+                out += [{**_line(label, s, h, [100.0 + (drop if h == k else 0.0)] * 2, learner=100.0), "after_task": k}
+                        for h in range(k + 1)]
+            out += [{**_line(label, s, h, [100.0, 100.0], learner=100.0), "after_task": None} for h in range(3)]
+    report = he.render_bwt(out, ["A", "B"], 2)
+    lines = report.splitlines()
+    assert "| A | 30.0 (0.0) | 0.0 (0.0) |  |  |" in lines  # head 0 lost 30, head 1 nothing; the first row has no t
+    b = [ln for ln in lines if ln.startswith("| B | 0.0 (0.0) | 12.0 (0.0) |")][0]
+    assert b.endswith("| -inf | +inf |")  # no spread over seeds: the differences are exact
+    assert "| A | 1 | 0.0 → 30.0 | 0.0 → 0.0 |" in lines
+    assert [ln for ln in lines if ln.startswith("| A | 3 | ")][0].startswith("| A | 3 | 0.0 ± 0.0 | 15.0 ± 0.0 |")
