@@ -14,7 +14,8 @@ this is a diagnostic beside it.
 
 With ``--after-task K`` it rolls out π as it was at the end of task K instead (the run's
 ``task<K>-phase3.pt``), heads 0..K: a[K][i] over new episodes. ``--from-json`` given the final π's file
-and those of K = 0..N-1 then adds BWT (Eq. 14) from the new episodes beside the learner's.
+and those of K = 0..N-1 then adds BWT (Eq. 14) from the new episodes beside the learner's, per row and
+split by old head (each a[n][n] − a[N][n]).
 
     .venv/bin/python benchmarks/head_episodes.py --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)" \\
         --bags ant-dir/mr --results benchmarks/results/machine-replicate --name head-episodes-ant-dir-mr-amd

@@ -504,8 +504,9 @@ def per_task_rows(rows: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, 
     out = {}
     for label, rs in rows.items():
         n = len(rs[0]["matrix"])
+        losses = [head_losses(r["matrix"]) for r in rs]
         out[label] = {"final": [_mean_of([r["matrix"][-1][i] for r in rs]) for i in range(n)],
-                      "lost": [_mean_of([head_losses(r["matrix"])[i] for r in rs]) for i in range(n - 1)]}
+                      "lost": [_mean_of([lost[i] for lost in losses]) for i in range(n - 1)]}
     return out
 
 
