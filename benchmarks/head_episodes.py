@@ -262,7 +262,7 @@ def main() -> None:
 
     if args.from_json:
         files = [Path(f) for f in args.from_json.split(",")]
-        out = [line for f in files for line in json.loads(f.read_text())]
+        out = [line for f in files for line in json.loads(f.read_text()) if line["label"] in rows]
         if len({line["episodes"] for line in out}) > 1 or len({(line["seed"], line["first_reset_seed"]) for line in out}) \
                 > len({line["seed"] for line in out}):
             ap.error(f"{args.from_json}: the files roll out different episodes; their heads do not compare")

@@ -120,3 +120,19 @@ def test_bwt_by_old_head_splits_the_row_mean_into_each_heads_loss():
     assert b.endswith("| -inf | +inf |")  # no spread over seeds: the differences are exact
     assert "| A | 1 | 0.0 → 30.0 | 0.0 → 0.0 |" in lines
     assert [ln for ln in lines if ln.startswith("| A | 3 | ")][0].startswith("| A | 3 | 0.0 ± 0.0 | 15.0 ± 0.0 |")
+
+
+def test_from_json_reports_only_the_rows_asked_for(tmp_path, monkeypatch):
+    """Runs' JSON files that also hold other rows (a file of every row beside one of a few) merge into a report
+    of --rows alone."""
+    import json
+    import sys
+    final = [{**_line(label, s, h, [100.0 + s, 101.0 + s]), "after_task": None, "episodes": 2, "first_reset_seed": 100 + s}
+             for label in ("A", "B") for s in range(3) for h in range(2)]
+    (tmp_path / "both.json").write_text(json.dumps(final))
+    (tmp_path / "results").mkdir()
+    monkeypatch.setattr(sys, "argv", ["head_episodes.py", "--rows", "A", "--results", str(tmp_path / "results"),
+                                      "--from-json", str(tmp_path / "both.json"), "--out", str(tmp_path), "--name", "r"])
+    he.main()
+    report = (tmp_path / "r.md").read_text()
+    assert "| A | 0 | 0 |" in report and "| B |" not in report
