@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
+import sys
 from pathlib import Path
 
 import pytest
@@ -125,8 +127,6 @@ def test_bwt_by_old_head_splits_the_row_mean_into_each_heads_loss():
 def test_from_json_reports_only_the_rows_asked_for(tmp_path, monkeypatch):
     """Runs' JSON files that also hold other rows (a file of every row beside one of a few) merge into a report
     of --rows alone."""
-    import json
-    import sys
     final = [{**_line(label, s, h, [100.0 + s, 101.0 + s]), "after_task": None, "episodes": 2, "first_reset_seed": 100 + s}
              for label in ("A", "B") for s in range(3) for h in range(2)]
     (tmp_path / "both.json").write_text(json.dumps(final))
