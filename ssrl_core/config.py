@@ -20,8 +20,9 @@ from typing import Any
 from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
-           "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored", "ss-rl-ownpath", "ss-rl-jitter")
-"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and four variants (``ssrl_core.baselines``)."""
+           "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored", "ss-rl-ownpath", "ss-rl-jitter",
+           "ss-rl-jitter-no-mbts")
+"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and five variants (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = {"cheetah-vel": 30_000, "walker-dir": 30_000, "ant-dir": 60_000}
@@ -158,7 +159,8 @@ class LearnConfig:
     ss-rl-coverage (a variant, not the paper's: buffers by PCA k-means coverage), ss-rl-anchored (a variant, not the
     paper's: SS-RL plus EWC's penalty on the trunk), ss-rl-ownpath (a variant, not the paper's: half of B_i's states
     are the head's own model rollouts), ss-rl-jitter (a variant, not the paper's: SS-RL plus old heads held to π before
-    the task on states jittered around B_j)."""
+    the task on states jittered around B_j), ss-rl-jitter-no-mbts (a variant, not the paper's: ss-rl-jitter with B_i
+    selected from D_i without stitching)."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000

@@ -22,6 +22,11 @@ spread around B_j, labelled by π before the task: on cheetah-vel M an old head'
 grew with every later task while its error on the buffer stayed put, a larger buffer that lay nearer
 the rest of D_j lowered that error at every step of Table IV and the forgetting from end to end, and DGR, which
 holds π on generated states spread over D_j, was resolved above SS-RL (README, *Table IV on cheetah-vel M*).
+``ss-rl-jitter-no-mbts``, not the paper's either, is ``ss-rl-jitter`` without stitching (B_i selected by PCA
+from D_i, as ``ss-rl-no-mbts``): w/o MBTS was above SS-RL by its mean on all three families' M data and on
+walker-dir M-R, stitching changed neither the buffers' coverage of D_j nor the old heads' error growth off
+them on walker-dir M-R, and it took three quarters of an SS-RL trial's time there (README, *Table III on
+walker-dir M-R on the same machine*).
 """
 
 from __future__ import annotations
@@ -231,6 +236,13 @@ class SSRLJitter(SSRL):
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
         self.sigmas = {int(j): float(a["sigma"]) for j, a in state.get("jitter", {}).items()}
+
+
+class SSRLJitterNoMBTS(SSRLJitter):
+    """Variant (not the paper's): ``ss-rl-jitter`` on B_i selected by PCA from D_i alone (no stitching, as ``ss-rl-no-mbts``)."""
+
+    name = "ss-rl-jitter-no-mbts"
+    stitches = False
 
 
 class SSRLNoPCA(Rehearsal):

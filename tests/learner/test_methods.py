@@ -240,3 +240,18 @@ def test_jitter_variant_keeps_ss_rl_buffer_and_holds_old_heads_around_it(bags, t
                             - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
                  for m, (start, end) in runs.items()}
     assert moved["ss-rl-jitter"] < 0.7 * moved["ss-rl"], moved
+
+
+def test_jitter_without_stitching_keeps_no_mbts_buffer_and_its_own_sigma(bags, tmp_path):
+    """ss-rl-jitter-no-mbts: B_0 is w/o MBTS's (PCA selection on D_0, no stitching models fitted, no
+    stitching events) and σ_0 is kept as ss-rl-jitter keeps it."""
+    runs = {}
+    for m in ("ss-rl-no-mbts", "ss-rl-jitter-no-mbts"):
+        res = ContinualLearner(bags, tmp_path / m, _cfg(m), progress=False).run()
+        runs[m] = (res, load_checkpoint(tmp_path / m / "checkpoints" / "task0-phase3.pt"),
+                   load_checkpoint(tmp_path / m / "checkpoints" / "latest.pt"))
+    (_, plain0, _), (res, jit0, jit_end) = runs["ss-rl-no-mbts"], runs["ss-rl-jitter-no-mbts"]
+    assert torch.equal(plain0["buffers"]["0"]["obs"], jit0["buffers"]["0"]["obs"]), "same selection as w/o MBTS"
+    assert not any("events" in v for v in res["stitching"].values()), res["stitching"]
+    assert jit_end["method_state"]["mbts"] is None
+    assert jit_end["method_state"]["jitter"]["0"]["sigma"] > 0
