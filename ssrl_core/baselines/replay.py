@@ -26,7 +26,9 @@ holds π on generated states spread over D_j, was resolved above SS-RL (README, 
 from D_i, as ``ss-rl-no-mbts``): w/o MBTS was above SS-RL by its mean on all three families' M data and on
 walker-dir M-R, stitching changed neither the buffers' coverage of D_j nor the old heads' error growth off
 them on walker-dir M-R, and it took three quarters of an SS-RL trial's time there (README, *Table III on
-walker-dir M-R on the same machine*).
+walker-dir M-R on the same machine*). Measured since: level with ``ss-rl-jitter`` on walker-dir M-R, and resolved
+below it on cheetah-vel M-R, where stitching replaces most of some tasks' trajectories (README, *The
+jittered-replay variant without stitching on walker-dir M-R*; *cheetah-vel M-R on one machine with one teacher set*).
 """
 
 from __future__ import annotations
