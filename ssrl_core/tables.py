@@ -417,6 +417,9 @@ def ceiling_row(sets: dict[tuple[int, tuple[float, ...]], float]) -> dict[str, l
 MIN_SEEDS = 3
 """Fewest seeds of a row for it to take part in a resolved ordering."""
 
+LIST_SEP = "; "
+"""Between the row labels of a resolved-ordering cell: labels such as "SS-RL, data-action replay" hold commas."""
+
 
 def resolved(a: list[float], b: list[float]) -> float | None:
     """Welch's t of mean(a) - mean(b) (sample std; a single value counts as exact); None when not computable."""
@@ -603,7 +606,7 @@ def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], 
             name_cell = f"*{label}*" if is_floor else label
             seed_pers = [] if is_floor else [f"{s}: {v:.1f}" for s, v in sorted(by_seed[label].items())]
             md.append(f"| {name_cell} | {len(values)} | {mean_std(values)} | {'–' if is_floor else mean_std(bwt.get(label, []))} | "
-                      f"{', '.join(above)} | {', '.join(below)} | {pp} | {pb} | {', '.join(seed_pers)} |\n")
+                      f"{LIST_SEP.join(above)} | {LIST_SEP.join(below)} | {pp} | {pb} | {', '.join(seed_pers)} |\n")
             b = bwt.get(label, []) if not is_floor else []
             w.writerow([label, family, quality, len(values), np.mean(values), np.std(values, ddof=1) if len(values) > 1 else 0.0,
                         np.mean(b) if b else "", np.std(b, ddof=1) if len(b) > 1 else "", int(is_floor),

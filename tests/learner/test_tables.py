@@ -127,7 +127,7 @@ def test_only_rows_of_three_seeds_take_part_in_a_resolved_ordering(tmp_path):
     text = write_table("methods", trials, results, tmp_path, "t", {"data, mean episode": [-5.0]}).read_text()
     main_table = text.split("\n## ")[0]  # the per-task section below has its own line per row
     lines = {line.split(" | ")[0].strip("| *"): line for line in main_table.splitlines() if line.startswith("| ")}
-    assert "| low, data, mean episode |" in lines["high"], "three seeds each: resolved"
+    assert "| low; data, mean episode |" in lines["high"], "three seeds each: resolved; labels with commas stay readable"
     assert lines["two seeds"].split(" | ")[4] == "", "a row of two seeds resolves nothing, however far apart"
     assert "two seeds" not in lines["high"] and "at least 3 seeds" in text
     assert lines["low"].split(" | ")[-1] == "0: 0.0, 1: 1.0, 2: 2.0 |", "each seed's PER, by seed"
