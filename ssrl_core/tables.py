@@ -534,13 +534,20 @@ def _per_task_section(per_task: dict[str, dict[str, list[float | None]]],
 
 
 def _cpus(results: list[dict[str, Any]]) -> str:
-    """The paragraph naming the CPUs the trials ran on (their files' ``cpu``), and warning when there are several."""
+    """The paragraph naming the CPUs the trials ran on (their files' ``cpu``), warning when there are several, and
+    naming the CPUs of the teachers' records where they differ: the ceiling row is those records."""
     counts = Counter(r.get("cpu") or "not recorded" for r in results)
     named = ", ".join(f"{cpu} ({n} trial{'s' if n > 1 else ''})" for cpu, n in sorted(counts.items()))
+    teacher_cpus = sorted({info["cpu"] for r in results for info in (r.get("teachers") or {}).values()
+                           if isinstance(info, dict) and info.get("cpu")} - set(counts))
+    ceiling = ("" if not teacher_cpus else
+               f" The teachers' ceiling is their own-task returns as recorded where they were trained "
+               f"({', '.join(teacher_cpus)}), not on the trials' CPU: one policy evaluated on another CPU type can "
+               "return otherwise.")
     if len(counts) == 1:
-        return f"Trials ran on: {named}.\n\n"
+        return f"Trials ran on: {named}.{ceiling}\n\n"
     return (f"**The trials ran on {len(counts)} CPU types**: {named}. Another CPU trains another policy from the same "
-            "key, so rows compare only where one CPU type ran them all.\n\n")
+            f"key, so rows compare only where one CPU type ran them all.{ceiling}\n\n")
 
 
 def write_table(table: str, trials: list[Trial], results: list[dict[str, Any]], out_dir: str | Path, name: str,

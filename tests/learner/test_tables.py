@@ -248,6 +248,22 @@ def test_a_table_names_the_cpus_its_trials_ran_on_and_warns_when_they_differ(tmp
     assert "Trials ran on: X (family 1, model 2, avx2) (3 trials)." in one and "CPU types" not in one
     mixed = write_table("methods", trials, [result("X"), result("Y"), result(None)], tmp_path, "mixed").read_text()
     assert "**The trials ran on 3 CPU types**: X (1 trial), Y (1 trial), not recorded (1 trial)." in mixed
+    assert "ceiling" not in one and "ceiling" not in mixed, "no teacher records, nothing said of them"
+
+
+def test_a_table_names_the_cpu_of_the_teachers_records_where_it_is_not_the_trials(tmp_path):
+    def results(teacher_cpu: str | None) -> list[dict]:
+        info = {"return": 1.0, **({"cpu": teacher_cpu} if teacher_cpu else {})}
+        return [{"family": "cheetah-vel", "PER": 1.0, "BWT": 0.0, "matrix": [[1.0]], "curves": {"t": [[0, 1.0]]},
+                 "cpu": "X", "config": {"seed": seed}, "teachers": {"cheetah-vel-0": info}} for seed in range(3)]
+
+    trials = [_table_trial(tmp_path, "a", s) for s in range(3)]
+    other = write_table("methods", trials, results("W"), tmp_path, "other").read_text()
+    assert "Trials ran on: X (3 trials). The teachers' ceiling is their own-task returns as recorded where they " \
+           "were trained (W), not on the trials' CPU" in other
+    for same in ("X", None):
+        text = write_table("methods", trials, results(same), tmp_path, "same").read_text()
+        assert "Trials ran on: X (3 trials).\n" in text and "where they were trained" not in text
 
 
 def test_trial_files_are_the_key_named_files_only(tmp_path):
