@@ -32,6 +32,9 @@ and reports per old task j (j < last task):
   CPU the trial ran on; ``teacher_falls``, ``teacher_steps`` and ``teacher_return`` are the same
   for μ_j on the same episodes.
 
+The report ends with each row's means per old head over its seeds (final return beside μ_j's and zero
+action's). ``--rerender`` rewrites a report's Markdown from its JSON alone, running nothing.
+
     .venv/bin/python benchmarks/diagnose_replay.py --rows "SS-RL|Vanilla ER" --out benchmarks/results
 """
 
@@ -101,8 +104,26 @@ def per_step(rs: list[dict], ret: str, steps: str) -> float:
     return sum(r[ret] for r in rs) / sum(r[steps] for r in rs)
 
 
+def per_task_summary(by_label: dict[str, list[dict]]) -> list[str]:
+    """Per row and old head j, means over the row's seeds: the head's final return a[N][j] (Eq. 14's PER
+    term) beside μ_j's replayed return and zero action's on the same episodes, and the errors and drift that
+    Eq. 13's replay term acts on. Whether a head ends above its teacher, or above standing still, is read here."""
+    md = ["\n| row | old task | seeds | final return | μ_j's return | *zero action* | MSE on B_j | MSE on D_j | "
+          "MSE on μ_j's path | MSE on own path | D_j → B_j distance | trunk moved since task j |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"]
+    for label, rs in by_label.items():
+        for j in sorted({r["task"] for r in rs}):
+            t = [r for r in rs if r["task"] == j]
+            md.append(f"| {label} | {j} | {len(t)} | {_mean(t, 'final_return'):.1f} | {_mean(t, 'teacher_return'):.1f} | "
+                      f"*{_mean(t, 'zero_action'):.1f}* | {_num(_mean(t, 'mse_buffer'), 4)} | {_mean(t, 'mse_data'):.4f} | "
+                      f"{_num(_mean(t, 'mse_teacher_path'), 4)} | {_num(_mean(t, 'mse_own_path'), 4)} | "
+                      f"{_num(_mean(t, 'coverage'), 2)} | {_num(_mean(t, 'trunk_drift'), 3)} |\n")
+    return md
+
+
 def render(out: list[dict], rows: list[str]) -> str:
-    """The Markdown report: a line per (row, seed, old task), then each row's means and falls.
+    """The Markdown report: a line per (row, seed, old task), then each row's means and falls, then each row's
+    means per old task (:func:`per_task_summary`).
 
     ``return per step`` is the replayed episodes' return over their steps (zero action earns about
     1 per step on ant-dir, its survival reward): below it, a head loses return while upright."""
@@ -132,6 +153,7 @@ def render(out: list[dict], rows: list[str]) -> str:
                            f"{sum(r['falls'] for r in rs)} of {n} | {sum(r['teacher_falls'] for r in rs)} of {n} | "
                            f"{per_step(rs, 'replayed_return', 'mean_steps'):.2f}, "
                            f"{per_step(rs, 'teacher_return', 'teacher_steps'):.2f} |\n")
+    summary += per_task_summary(by_label)
     split = {label: rs for label, rs in by_label.items() if any(r.get("path_to_model_states") is not None for r in rs)}
     if split:
         summary.append("\n| row | mean distance, own path → B_j's dataset states | mean distance, own path → B_j's other "
@@ -161,9 +183,18 @@ def main() -> None:
     ap.add_argument("--paths-by-task", action="store_true",
                     help="also roll out each old head of every task-end checkpoint (own_path_by_task; slower)")
     ap.add_argument("--name", default="", help="file name stem (default: replay-diagnostics-<family>-<quality>)")
+    ap.add_argument("--rerender", action="store_true",
+                    help="rewrite the Markdown from the report's existing JSON (<out>/<name>.json) without running anything")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = [r.strip() for r in args.rows.split("|")]
+    name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
+    if args.rerender:
+        saved = Path(args.out) / f"{name}.json"
+        if not saved.exists():
+            raise SystemExit(f"{saved}: no such report to rerender")
+        (Path(args.out) / f"{name}.md").write_text(render(json.loads(saved.read_text()), rows))
+        return
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
@@ -235,7 +266,6 @@ def main() -> None:
                         **path_distances(norm(own_path), buf_n, data_n)})
         print(rec["label"], cfg.seed, "done")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
     report = render(out, rows)
     (Path(args.out) / f"{name}.md").write_text(report)

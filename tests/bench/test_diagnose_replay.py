@@ -56,3 +56,15 @@ def test_the_report_gives_the_path_distances_only_for_rows_whose_buffers_hold_mo
     line = {**_line(None), "path_to_data_states": 2.0, "path_to_model_states": 0.5}
     assert "| SS-RL | 2.000 | 0.500 |" in dr.render([line], ["SS-RL"]).splitlines()
     assert "model) states" not in dr.render([_line(None)], ["SS-RL"])
+
+
+def test_the_per_task_summary_averages_each_old_head_over_the_rows_seeds_only():
+    lines = [{**_line(None), "seed": 0, "final_return": 10.0, "teacher_return": 20.0, "mse_data": 0.04},
+             {**_line(None), "seed": 1, "final_return": 30.0, "teacher_return": 40.0, "mse_data": 0.08},
+             {**_line(None), "seed": 0, "task": 2, "final_return": -5.0, "mse_buffer": None, "coverage": None},
+             {**_line(None), "label": "Vanilla ER", "final_return": 99.0}]
+    report = dr.render(lines, ["SS-RL", "Vanilla ER"]).splitlines()
+    assert "| SS-RL | 1 | 2 | 20.0 | 30.0 | *1.0* | 0.0100 | 0.0600 | 0.0200 | 0.0500 | 1.00 | 0.100 |" in report
+    # a row without a buffer shows none, and another row's head is not pooled in
+    assert "| SS-RL | 2 | 1 | -5.0 | 20.0 | *1.0* | – | 0.0400 | 0.0200 | 0.0500 | – | 0.100 |" in report
+    assert "| Vanilla ER | 1 | 1 | 99.0 | 20.0 | *1.0* | 0.0100 | 0.0400 | 0.0200 | 0.0500 | 1.00 | 0.100 |" in report
