@@ -173,9 +173,16 @@ def render(out: list[dict], rows: list[str]) -> str:
     return "".join(md + summary)
 
 
+def rerender(out: list[dict], rows: list[str] | None) -> str:
+    """:func:`render` of a saved report; without ``rows``, its rows in the order they first appear in it."""
+    return render(out, rows if rows is not None else list(dict.fromkeys(r["label"] for r in out)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rows", default="SS-RL|Vanilla ER", help="row labels, |-separated (default: SS-RL|Vanilla ER)")
+    ap.add_argument("--rows", default=None,
+                    help="row labels, |-separated, in the report's order (default: SS-RL|Vanilla ER; with --rerender, every "
+                         "row of the report, in its JSON's order)")
     ap.add_argument("--bags", default="cheetah-vel/mr", help="the data folder of the trials, <family>/<quality> (default: cheetah-vel/mr)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
     ap.add_argument("--cache", default="runs/cache", help="run directories and teachers")
@@ -187,14 +194,15 @@ def main() -> None:
                     help="rewrite the Markdown from the report's existing JSON (<out>/<name>.json) without running anything")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    rows = [r.strip() for r in args.rows.split("|")]
+    rows = [r.strip() for r in args.rows.split("|")] if args.rows else None
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
     if args.rerender:
         saved = Path(args.out) / f"{name}.json"
         if not saved.exists():
             raise SystemExit(f"{saved}: no such report to rerender")
-        (Path(args.out) / f"{name}.md").write_text(render(json.loads(saved.read_text()), rows))
+        (Path(args.out) / f"{name}.md").write_text(rerender(json.loads(saved.read_text()), rows))
         return
+    rows = rows or ["SS-RL", "Vanilla ER"]
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}

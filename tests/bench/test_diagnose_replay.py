@@ -68,3 +68,12 @@ def test_the_per_task_summary_averages_each_old_head_over_the_rows_seeds_only():
     # a row without a buffer shows none, and another row's head is not pooled in
     assert "| SS-RL | 2 | 1 | -5.0 | 20.0 | *1.0* | – | 0.0400 | 0.0200 | 0.0500 | – | 0.100 |" in report
     assert "| Vanilla ER | 1 | 1 | 99.0 | 20.0 | *1.0* | 0.0100 | 0.0400 | 0.0200 | 0.0500 | 1.00 | 0.100 |" in report
+
+
+def test_rerender_without_rows_keeps_every_row_of_the_saved_report():
+    lines = [dict(_line([]), label="EWC"), _line([]), dict(_line([]), label="EWC", seed=1)]
+    md = dr.rerender(lines, None)
+    assert md == dr.render(lines, ["EWC", "SS-RL"])
+    assert "| EWC | 1 | 1 |" in md and "| SS-RL | 0 | 1 |" in md
+    # the row summaries follow the rows asked for: naming only EWC drops SS-RL's
+    assert dr.rerender(lines, ["EWC"]).count("| SS-RL |") < md.count("| SS-RL |")
