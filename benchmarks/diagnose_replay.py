@@ -178,10 +178,18 @@ def rerender(out: list[dict], rows: list[str] | None) -> str:
     return render(out, rows if rows is not None else list(dict.fromkeys(r["label"] for r in out)))
 
 
+DEFAULT_ROWS = "SS-RL|Vanilla ER"
+"""The rows a run diagnoses when ``--rows`` is not given."""
+
+
+def _labels(text: str) -> list[str]:
+    return [r.strip() for r in text.split("|")]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", default=None,
-                    help="row labels, |-separated, in the report's order (default: SS-RL|Vanilla ER; with --rerender, every "
+                    help=f"row labels, |-separated, in the report's order (default: {DEFAULT_ROWS}; with --rerender, every "
                          "row of the report, in its JSON's order)")
     ap.add_argument("--bags", default="cheetah-vel/mr", help="the data folder of the trials, <family>/<quality> (default: cheetah-vel/mr)")
     ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files")
@@ -194,7 +202,7 @@ def main() -> None:
                     help="rewrite the Markdown from the report's existing JSON (<out>/<name>.json) without running anything")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    rows = [r.strip() for r in args.rows.split("|")] if args.rows else None
+    rows = _labels(args.rows) if args.rows else None
     name = args.name or f"replay-diagnostics-{args.bags.replace('/', '-')}"
     if args.rerender:
         saved = Path(args.out) / f"{name}.json"
@@ -202,7 +210,7 @@ def main() -> None:
             raise SystemExit(f"{saved}: no such report to rerender")
         (Path(args.out) / f"{name}.md").write_text(rerender(json.loads(saved.read_text()), rows))
         return
-    rows = rows or ["SS-RL", "Vanilla ER"]
+    rows = rows or _labels(DEFAULT_ROWS)
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["label"] in rows and r["bags"] == args.bags]
     folders: dict[str, tuple] = {}
