@@ -32,9 +32,6 @@ from ssrl_core.config import LearnConfig
 from ssrl_core.networks import Normalizer
 from ssrl_core.selection import nearest_distance, random_select, split_trajectories
 
-SETS = ("buffer", "next", "later")
-
-
 def coverage(data: list, buffer: int, segment: int, samples: int, draws: int, seed: int) -> list[dict]:
     """One record per earlier task j of ``data`` (TransitionArrays, in task order): the three distances."""
     out = []
