@@ -55,7 +55,9 @@ def render(report: dict[str, list[dict]], args: dict) -> str:
     md = ["# Distance from D_j to the nearest state of B_j-sized random buffers and of later tasks' data\n\n",
           f"Mean distance (D_j's normalised units) from {args['samples']} states of D_j to the nearest state of each set; "
           f"`buffer`: {args['buffer']} random trajectories of {args['segment']} steps (mean of {args['draws']} draws). "
-          "Bags only, no training (`benchmarks/cross_task_coverage.py`).\n\n",
+          "Bags only, no training (`benchmarks/cross_task_coverage.py`). These are distances between state sets, not "
+          "returns of a policy, so the return floors (zero action, uniform random, the data's mean episode) have no row "
+          "here; they stand beside every learning result in the tables.\n\n",
           "| bags | task j | buffer (B_j-sized, random) | all of D_{j+1} | all of D_{j+1}, …, D_{N-1} | nearer than the buffer |\n",
           "|---|---:|---:|---:|---:|---|\n"]
     for bags, recs in report.items():
