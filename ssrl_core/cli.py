@@ -237,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("table", help="run a method grid on Ray and write one of the paper's tables (I-V) and Fig. 2")
     p.add_argument("--table", default="methods",
-                   help="comma-separated: methods (Tables I/II), ablations (III), buffer (IV), lambda (V) (default: methods)")
+                   help="comma-separated: methods (Tables I/II), ablations (III), buffer (IV), lambda (V), "
+                        "anchor (the variant ss-rl-anchored's trunk-anchor weight; not the paper's) (default: methods)")
     p.add_argument("--bags", default="bags/cheetah-vel/mr", help="folder with task-<i>.mcap, its name the quality (default: bags/cheetah-vel/mr)")
     p.add_argument("--scale", default="bench", choices=SCALES, help="budget preset of every trial (default: bench)")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")

@@ -17,6 +17,7 @@ orderings are resolved: a difference of means larger than twice its standard err
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import json
 import logging
@@ -57,8 +58,14 @@ TABLES: dict[str, dict[str, Any]] = {
         (f"SS-RL, buffer {n}", "ss-rl", {"buffer_paper": n}) for n in (50, 100, 150, 200, 300)]},
     "lambda": {"title": "Replay coefficient λ_r (Table V)", "rows": [
         (f"SS-RL, λ_r = {v}", "ss-rl", {"lambda_r": v}) for v in (0.3, 0.7, 1.0, 3.0, 5.0)]},
+    "anchor": {"title": "Trunk anchor weight of the variant ss-rl-anchored (not the paper's)", "rows": [
+        (f"SS-RL+ (trunk anchor, λ = {v:g}; not the paper's)", "ss-rl-anchored", {"baselines.ewc_lambda": v})
+        for v in (1e2, 1e3, 1e4)]},
 }
-"""Row sets of the paper's tables: (label, method, config overrides; ``buffer_paper``: see :func:`buffer_overrides`)."""
+"""Row sets of the paper's tables: (label, method, config overrides; ``buffer_paper``: see :func:`buffer_overrides`;
+``baselines.<field>``: that field of the scale's :class:`~ssrl_core.config.BaselineConfig`). The ``anchor`` rows are
+no table of the paper: the weight λ of ``ss-rl-anchored``'s EWC penalty on the trunk, whose λ = 1e4 row is the
+ablation table's trunk-anchor row (same config, same key)."""
 
 PAPER_BUFFER = 150
 """The paper's buffer B_n of its main results (trajectories per task; Table IV's middle row)."""
@@ -141,6 +148,10 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
         if "buffer_paper" in extra:
             extra = {k: v for k, v in extra.items() if k != "buffer_paper"} | buffer_overrides(
                 extra["buffer_paper"], LearnConfig.for_scale(scale, family, **overrides))
+        nested = {k.removeprefix("baselines."): v for k, v in extra.items() if k.startswith("baselines.")}
+        if nested:
+            extra = {k: v for k, v in extra.items() if not k.startswith("baselines.")} | {"baselines": dataclasses.replace(
+                LearnConfig.for_scale(scale, family, **overrides).baselines, **nested)}
         for seed in seeds:
             cfg = LearnConfig.for_scale(scale, family, **{**overrides, **extra, "method": method, "seed": seed}).validate()
             trials.append(Trial(label, str(Path(bags).resolve()), cfg.to_dict()))

@@ -207,6 +207,22 @@ def test_buffer_table_keeps_the_papers_ratios_at_each_scale(tmp_path):
         assert {t.label: t.key for t in grid("buffer", bags, sc, [0])}["SS-RL, buffer 150"] == main
 
 
+def test_anchor_rows_change_only_the_trunk_anchor_weight_and_the_1e4_row_is_the_ablation_trial(tmp_path):
+    """The ``anchor`` rows set ``baselines.ewc_lambda`` of ss-rl-anchored and keep the scale's other baseline settings;
+    λ = 1e4 (the default) is the ablation table's trunk-anchor trial, one key, one result file."""
+    bags = str(write_task_folder(tmp_path / "cheetah-vel" / "m", n_tasks=2, episodes=3, length=30))
+    for sc in ("smoke", "bench"):
+        rows = {t.label: t for t in grid("anchor", bags, sc, [0])}
+        assert {t.config["baselines"]["ewc_lambda"] for t in rows.values()} == {1e2, 1e3, 1e4}
+        assert {t.config["method"] for t in rows.values()} == {"ss-rl-anchored"}
+        default = {t.label: t for t in grid("ablations", bags, sc, [0])}["SS-RL+ (trunk anchor; not the paper's)"]
+        for t in rows.values():
+            assert {k: v for k, v in t.config["baselines"].items() if k != "ewc_lambda"} == \
+                {k: v for k, v in default.config["baselines"].items() if k != "ewc_lambda"}, sc
+        assert rows["SS-RL+ (trunk anchor, λ = 10000; not the paper's)"].key == default.key
+        assert len({t.key for t in rows.values()}) == 3
+
+
 def test_the_per_task_section_splits_per_and_bwt_by_head(tmp_path):
     """Each head's final return and loss, means over seeds, PER and BWT their means; Multitask's missing diagonal
     is '–'; the teachers' and the floors' per-task rows beside them; the same numbers in the CSV."""
