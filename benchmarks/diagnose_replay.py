@@ -178,6 +178,12 @@ def rerender(out: list[dict], rows: list[str] | None) -> str:
     return render(out, rows if rows is not None else list(dict.fromkeys(r["label"] for r in out)))
 
 
+def in_row_order(records: list[dict], rows: list[str]) -> list[dict]:
+    """Trial records in ``--rows`` order, then by seed: the saved report lists its lines so, and :func:`rerender`
+    without ``rows`` (the order in which labels first appear) gives back the Markdown the run wrote."""
+    return sorted(records, key=lambda r: (rows.index(r["label"]), r["config"]["seed"]))
+
+
 DEFAULT_ROWS = "SS-RL|Vanilla ER"
 """The rows a run diagnoses when ``--rows`` is not given."""
 
@@ -217,7 +223,7 @@ def main() -> None:
     floors: dict[tuple[str, int], list[dict[str, float]]] = {}
     teacher_rollouts: dict[str, tuple[float, float, int, np.ndarray]] = {}  # a teacher is shared by every row of its seed
     out = []
-    for rec in sorted(records, key=lambda r: (r["label"], r["config"]["seed"])):
+    for rec in in_row_order(records, rows):
         run = Path(args.cache) / rec["key"] / "checkpoints" / "latest.pt"
         if not run.exists():
             print(f"{rec['label']} seed {rec['config']['seed']}: no run directory {run.parent.parent}; skipped")

@@ -77,3 +77,11 @@ def test_rerender_without_rows_keeps_every_row_of_the_saved_report():
     assert "| EWC | 1 | 1 |" in md and "| SS-RL | 0 | 1 |" in md
     # the row summaries follow the rows asked for: naming only EWC drops SS-RL's
     assert dr.rerender(lines, ["EWC"]).count("| SS-RL |") < md.count("| SS-RL |")
+
+
+def test_a_run_lists_its_lines_in_row_order_so_rerender_gives_back_its_markdown():
+    recs = [{"label": lab, "config": {"seed": seed}} for lab, seed in (("EWC", 1), ("SS-RL", 1), ("EWC", 0), ("SS-RL", 0))]
+    ordered = dr.in_row_order(recs, ["SS-RL", "EWC"])
+    assert [(r["label"], r["config"]["seed"]) for r in ordered] == [("SS-RL", 0), ("SS-RL", 1), ("EWC", 0), ("EWC", 1)]
+    lines = [{**_line(None), "label": r["label"], "seed": r["config"]["seed"]} for r in ordered]
+    assert dr.rerender(lines, None) == dr.render(lines, ["SS-RL", "EWC"])
