@@ -60,7 +60,7 @@ TABLES: dict[str, dict[str, Any]] = {
         (f"SS-RL, λ_r = {v}", "ss-rl", {"lambda_r": v}) for v in (0.3, 0.7, 1.0, 3.0, 5.0)]},
     "anchor": {"title": "Trunk anchor weight of the variant ss-rl-anchored (not the paper's)", "rows": [
         (f"SS-RL+ (trunk anchor, λ = {v:g}; not the paper's)", "ss-rl-anchored", {"baselines.ewc_lambda": v})
-        for v in (1e2, 1e3, 1e4)]},
+        for v in (1e1, 1e2, 1e3, 1e4)]},
 }
 """Row sets of the paper's tables: (label, method, config overrides; ``buffer_paper``: see :func:`buffer_overrides`;
 ``baselines.<field>``: that field of the scale's :class:`~ssrl_core.config.BaselineConfig`). The ``anchor`` rows are

@@ -213,14 +213,14 @@ def test_anchor_rows_change_only_the_trunk_anchor_weight_and_the_1e4_row_is_the_
     bags = str(write_task_folder(tmp_path / "cheetah-vel" / "m", n_tasks=2, episodes=3, length=30))
     for sc in ("smoke", "bench"):
         rows = {t.label: t for t in grid("anchor", bags, sc, [0])}
-        assert {t.config["baselines"]["ewc_lambda"] for t in rows.values()} == {1e2, 1e3, 1e4}
+        assert {t.config["baselines"]["ewc_lambda"] for t in rows.values()} == {1e1, 1e2, 1e3, 1e4}
         assert {t.config["method"] for t in rows.values()} == {"ss-rl-anchored"}
         default = {t.label: t for t in grid("ablations", bags, sc, [0])}["SS-RL+ (trunk anchor; not the paper's)"]
         for t in rows.values():
             assert {k: v for k, v in t.config["baselines"].items() if k != "ewc_lambda"} == \
                 {k: v for k, v in default.config["baselines"].items() if k != "ewc_lambda"}, sc
         assert rows["SS-RL+ (trunk anchor, λ = 10000; not the paper's)"].key == default.key
-        assert len({t.key for t in rows.values()}) == 3
+        assert len({t.key for t in rows.values()}) == 4
 
 
 def test_the_per_task_section_splits_per_and_bwt_by_head(tmp_path):
