@@ -17,7 +17,6 @@ orderings are resolved: a difference of means larger than twice its standard err
 from __future__ import annotations
 
 import csv
-import dataclasses
 import hashlib
 import json
 import logging
@@ -37,6 +36,7 @@ import numpy as np
 from ssrl_core.bag import folder_family
 from ssrl_core.config import LearnConfig
 from ssrl_core.continual import ContinualLearner
+from ssrl_core.flags import apply
 from ssrl_core.machine import cpu_model
 from ssrl_core.metrics import head_losses, plot_method_curves
 
@@ -59,11 +59,11 @@ TABLES: dict[str, dict[str, Any]] = {
     "lambda": {"title": "Replay coefficient λ_r (Table V)", "rows": [
         (f"SS-RL, λ_r = {v}", "ss-rl", {"lambda_r": v}) for v in (0.3, 0.7, 1.0, 3.0, 5.0)]},
     "anchor": {"title": "Trunk anchor weight of the variant ss-rl-anchored (not the paper's)", "rows": [
-        (f"SS-RL+ (trunk anchor, λ = {v:g}; not the paper's)", "ss-rl-anchored", {"baselines.ewc_lambda": v})
+        (f"SS-RL+ (trunk anchor, λ = {v:g}; not the paper's)", "ss-rl-anchored", {"baselines": {"ewc_lambda": v}})
         for v in (1e1, 1e2, 1e3, 1e4)]},
 }
 """Row sets of the paper's tables: (label, method, config overrides; ``buffer_paper``: see :func:`buffer_overrides`;
-``baselines.<field>``: that field of the scale's :class:`~ssrl_core.config.BaselineConfig`). The ``anchor`` rows are
+a nested dict changes only the fields it names, as :func:`ssrl_core.flags.apply` does). The ``anchor`` rows are
 no table of the paper: the weight λ of ``ss-rl-anchored``'s EWC penalty on the trunk, whose λ = 1e4 row is the
 ablation table's trunk-anchor row (same config, same key)."""
 
@@ -144,16 +144,12 @@ def grid(table: str, bags: str, scale: str, seeds: list[int], **overrides: Any) 
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; expected one of {', '.join(TABLES)}")
     trials, family = [], folder_family(bags)
+    base = LearnConfig.for_scale(scale, family, **overrides)
     for label, method, extra in TABLES[table]["rows"]:
         if "buffer_paper" in extra:
-            extra = {k: v for k, v in extra.items() if k != "buffer_paper"} | buffer_overrides(
-                extra["buffer_paper"], LearnConfig.for_scale(scale, family, **overrides))
-        nested = {k.removeprefix("baselines."): v for k, v in extra.items() if k.startswith("baselines.")}
-        if nested:
-            extra = {k: v for k, v in extra.items() if not k.startswith("baselines.")} | {"baselines": dataclasses.replace(
-                LearnConfig.for_scale(scale, family, **overrides).baselines, **nested)}
+            extra = {k: v for k, v in extra.items() if k != "buffer_paper"} | buffer_overrides(extra["buffer_paper"], base)
         for seed in seeds:
-            cfg = LearnConfig.for_scale(scale, family, **{**overrides, **extra, "method": method, "seed": seed}).validate()
+            cfg = apply(base, {**extra, "method": method, "seed": seed}).validate()
             trials.append(Trial(label, str(Path(bags).resolve()), cfg.to_dict()))
     return trials
 
