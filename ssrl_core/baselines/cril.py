@@ -36,6 +36,40 @@ class Dynamics(nn.Module):
         return ((self(s, a) - s2) ** 2).sum(-1).mean()
 
 
+def model_rollout(dynamics: Dynamics, act: Any, s: torch.Tensor, h: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """From states ``s`` (normalised), ``h`` steps of a head ``act`` through ``dynamics``: the states reached after
+    steps 1..h, shape (n, h, d), and the head's actions at them, (n, h, a). No gradient flows."""
+    visited, acts = [], []
+    with torch.no_grad():
+        a = act(s)
+        for _ in range(h):
+            s = dynamics(s, a)
+            a = act(s)  # the head's action at the state reached: returned, and the next step's
+            visited.append(s)
+            acts.append(a)
+    return torch.stack(visited, 1), torch.stack(acts, 1)
+
+
+def fit_dynamics(ctx: TaskContext, hidden: int, updates: int, device: Any) -> tuple[Dynamics, float]:
+    """CRIL's one-step model of task ``ctx.task`` fitted on its transitions (:func:`start_and_transition_rows`);
+    returns it and its last training loss."""
+    model = Dynamics(ctx.obs.shape[1], ctx.actions.shape[1], hidden).to(device)
+    _, rows = start_and_transition_rows(ctx)
+    return model, fit(model, rows, updates, ctx.generator)
+
+
+def dynamics_state(model: Dynamics) -> dict[str, Any]:
+    """What a checkpoint keeps of a :class:`Dynamics` (its sizes and weights)."""
+    return {"dims": [model.obs_dim, model.net[0].in_features - model.obs_dim], "weights": model.state_dict()}
+
+
+def dynamics_from_state(saved: dict[str, Any], hidden: int, device: Any) -> Dynamics:
+    """Inverse of :func:`dynamics_state`."""
+    model = Dynamics(*saved["dims"], hidden).to(device)
+    model.load_state_dict(saved["weights"])
+    return model
+
+
 def start_and_transition_rows(ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
     """Indices of the trajectories' first states in ``ctx.obs``, and the (s, a, s') rows of :meth:`Dynamics.loss`
     (normalised states; every transition that has its successor inside its trajectory)."""

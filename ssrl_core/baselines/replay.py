@@ -29,6 +29,11 @@ them on walker-dir M-R, and it took three quarters of an SS-RL trial's time ther
 walker-dir M-R on the same machine*). Measured since: level with ``ss-rl-jitter`` on walker-dir M-R, and resolved
 below it on cheetah-vel M-R, where stitching replaces most of some tasks' trajectories (README, *The
 jittered-replay variant without stitching on walker-dir M-R*; *cheetah-vel M-R on one machine with one teacher set*).
+``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
+reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
+own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
+head 0 that kept its error over D_0 still lost its return (README, *A weaker trunk anchor on cheetah-vel M on the Zen 4
+machine*).
 """
 
 from __future__ import annotations
@@ -40,9 +45,9 @@ import numpy as np
 import torch
 
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
-from ssrl_core.baselines.cril import Dynamics, start_and_transition_rows
+from ssrl_core.baselines.cril import Dynamics, dynamics_from_state, dynamics_state, fit_dynamics, model_rollout
 from ssrl_core.baselines.ewc import AnchoredTrunk
-from ssrl_core.baselines.generative import Pools, fit, imitation_error, label_pool, pooled_replay
+from ssrl_core.baselines.generative import Pools, imitation_error, label_pool, pooled_replay
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
@@ -135,9 +140,8 @@ class SSRLOwnPath(SSRL):
     def train_models(self, ctx: TaskContext) -> dict[str, float]:
         stats = super().train_models(ctx)
         b = self.cfg.baselines
-        self.dynamics = Dynamics(ctx.obs.shape[1], ctx.actions.shape[1], b.generator_hidden).to(self.device)
-        _, rows = start_and_transition_rows(ctx)
-        return {**stats, "ownpath_dynamics_loss": fit(self.dynamics, rows, b.generator_updates, ctx.generator)}
+        self.dynamics, loss = fit_dynamics(ctx, b.generator_hidden, b.generator_updates, self.device)
+        return {**stats, "ownpath_dynamics_loss": loss}
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         pool, chosen, stats = super().build_memory(policy, ctx)
@@ -157,15 +161,9 @@ class SSRLOwnPath(SSRL):
         h, n = self.cfg.baselines.cril_rollout, len(traj)
         norm = policy.normalizers[task]
         s = tensor(norm(traj.obs[::2 * h]), self.device)
-        visited, acts = [], []
-        a = policy(s, task)
-        for _ in range(h):
-            s = self.dynamics(s, a)
-            a = policy(s, task)  # the head's action at the state reached: stored, and the next step's
-            visited.append(s)
-            acts.append(a)
-        model = host(torch.stack(visited, 1).reshape(-1, s.shape[1])) * norm.std + norm.mean  # raw states
-        model_acts = host(torch.stack(acts, 1).reshape(-1, traj.actions.shape[1]))
+        visited, acts = model_rollout(self.dynamics, lambda x: policy(x, task), s, h)
+        model = host(visited.reshape(-1, s.shape[1])) * norm.std + norm.mean  # raw states
+        model_acts = host(acts.reshape(-1, traj.actions.shape[1]))
         even = (n + 1) // 2
         obs = np.concatenate([traj.obs[::2], model[: n - even].astype(traj.obs.dtype)])
         actions = np.concatenate([traj.actions[::2], model_acts[: n - even].astype(traj.actions.dtype)])
@@ -173,20 +171,31 @@ class SSRLOwnPath(SSRL):
         return Trajectory(obs, actions, zeros, obs, zeros.astype(bool))
 
     def state(self) -> dict[str, Any]:
-        d = self.dynamics
-        return {**super().state(), "ownpath": None if d is None else {"dims": [d.obs_dim, d.net[0].in_features - d.obs_dim],
-                                                                        "weights": d.state_dict()}}
+        return {**super().state(), "ownpath": None if self.dynamics is None else dynamics_state(self.dynamics)}
 
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
         saved = state.get("ownpath")
-        self.dynamics = None
-        if saved:
-            self.dynamics = Dynamics(*saved["dims"], self.cfg.baselines.generator_hidden).to(self.device)
-            self.dynamics.load_state_dict(saved["weights"])
+        self.dynamics = dynamics_from_state(saved, self.cfg.baselines.generator_hidden, self.device) if saved else None
 
 
-class SSRLJitter(SSRL):
+class HeldOldHeads(SSRL):
+    """SS-RL, plus each old head j held to π as it was before the task on a pool of states per earlier task
+    (``self.pools``, drawn by a subclass when a task starts): phase 1 minimises Eq. (13) unchanged plus
+    λ_r · mean_j (π_j(s̃) - π_prev_j(s̃))², one batch per earlier task (DGR's labels, SS-RL's weight)."""
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.pools: Pools = {}
+
+    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
+        if not self.pools:
+            return new_loss
+        held = pooled_replay(self.pools, ctx, lambda j, s, t: imitation_error(policy, j, s, t))
+        return new_loss + self.cfg.lambda_r * held / len(self.pools)
+
+
+class SSRLJitter(HeldOldHeads):
     """Variant (not the paper's): SS-RL, and each old head held to π before the task on states around B_j.
 
     Phase 3 selects B_i as SS-RL does (stitching, Eqs. 7-11) and keeps a noise scale σ_i = c_i / √d, c_i the
@@ -204,7 +213,6 @@ class SSRLJitter(SSRL):
         super().__init__(cfg)
         self.sigmas: dict[int, float] = {}
         """Per finished task j: σ_j (B_j itself is the loop's, ``ctx.buffers``)."""
-        self.pools: Pools = {}
 
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         pool, chosen, stats = super().build_memory(policy, ctx)
@@ -226,18 +234,62 @@ class SSRLJitter(SSRL):
                 noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
                 self.pools[j] = label_pool(states[i] + sigma * noise, ctx.previous, j)
 
-    def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
-        if not self.pools:
-            return new_loss
-        held = pooled_replay(self.pools, ctx, lambda j, s, t: imitation_error(policy, j, s, t))
-        return new_loss + self.cfg.lambda_r * held / len(self.pools)
-
     def state(self) -> dict[str, Any]:
         return {**super().state(), "jitter": {str(j): {"sigma": sigma} for j, sigma in self.sigmas.items()}}
 
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
         self.sigmas = {int(j): float(a["sigma"]) for j, a in state.get("jitter", {}).items()}
+
+
+class SSRLPathHold(HeldOldHeads):
+    """Variant (not the paper's): SS-RL, and each old head held to π before the task on its own model paths from B_j.
+
+    Phase 2 also fits CRIL's one-step model s' = s + f(s, a) on D_i (as ``ss-rl-ownpath``: same width and updates,
+    ``generator_hidden`` and ``generator_updates``), kept per task. Phase 3 selects B_i as SS-RL does (stitching,
+    Eqs. 7-11), whole. When task k starts, each earlier task j draws ⌈``generated_pool``/h⌉ states of B_j uniformly
+    (h = ``cril_rollout``), and from each head j of π as it was before task k acts h steps through task j's model; the
+    ``generated_pool`` states reached are labelled by that head (π_prev_j), and phase 1 holds head j to them as
+    ``ss-rl-jitter`` holds it on its jittered states (:class:`HeldOldHeads`). Where ``ss-rl-jitter`` spreads the
+    states around B_j at random, these lie where head j's own actions lead from B_j, and are drawn again from the
+    head as it is at each task's start (``ss-rl-ownpath`` stores its model states once, labelled by μ_i, in place of
+    half of B_i's data states).
+    """
+
+    name = "ss-rl-pathhold"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.dynamics: dict[int, Dynamics] = {}
+        """Per finished task j: its one-step model (normalised states of head j)."""
+
+    def train_models(self, ctx: TaskContext) -> dict[str, float]:
+        stats = super().train_models(ctx)
+        b = self.cfg.baselines
+        self.dynamics[ctx.task], loss = fit_dynamics(ctx, b.generator_hidden, b.generator_updates, self.device)
+        return {**stats, "pathhold_dynamics_loss": loss}
+
+    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        self.pools = {}
+        if ctx.previous is None:
+            return
+        assert ctx.buffers is not None, "phase 1 passes the stored buffers"
+        n, h = self.cfg.baselines.generated_pool, self.cfg.baselines.cril_rollout
+        previous = ctx.previous
+        for j, model in sorted(self.dynamics.items()):
+            if j < ctx.task:
+                states = tensor(policy.normalizers[j](ctx.buffers[j][0]), self.device)
+                i = torch.randint(len(states), (-(-n // h),), generator=ctx.generator, device=states.device)
+                reached, acts = model_rollout(model, lambda s, j=j: previous(s, j), states[i], h)
+                self.pools[j] = (reached.reshape(-1, states.shape[1])[:n], acts.reshape(-1, acts.shape[-1])[:n])
+
+    def state(self) -> dict[str, Any]:
+        return {**super().state(), "pathhold": {str(j): dynamics_state(m) for j, m in self.dynamics.items()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        super().load_state(state)
+        hidden = self.cfg.baselines.generator_hidden
+        self.dynamics = {int(j): dynamics_from_state(d, hidden, self.device) for j, d in state.get("pathhold", {}).items()}
 
 
 class SSRLJitterNoMBTS(SSRLJitter):

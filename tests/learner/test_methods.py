@@ -242,6 +242,35 @@ def test_jitter_variant_keeps_ss_rl_buffer_and_holds_old_heads_around_it(bags, t
     assert moved["ss-rl-jitter"] < 0.7 * moved["ss-rl"], moved
 
 
+def test_pathhold_variant_keeps_ss_rl_buffer_and_holds_old_heads_on_their_model_paths(bags, tmp_path):
+    """ss-rl-pathhold: the same B_0 as SS-RL, a one-step model kept per task; over task 1, head 0 changes less on the
+    states its own actions reach from B_0 through task 0's model than SS-RL's head 0 does, and those states are not
+    B_0's."""
+    from ssrl_core.baselines.cril import dynamics_from_state, model_rollout
+
+    runs = {}
+    for m in ("ss-rl", "ss-rl-pathhold"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
+        runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
+    (plain0, _), (held0, held_end) = runs["ss-rl"], runs["ss-rl-pathhold"]
+    assert torch.equal(plain0["buffers"]["0"]["obs"], held0["buffers"]["0"]["obs"]), "same selection as SS-RL"
+    models = held_end["method_state"]["pathhold"]
+    assert set(models) == {"0", "1"}
+    cfg = _cfg("ss-rl-pathhold")
+    model = dynamics_from_state(models["0"], cfg.baselines.generator_hidden, "cpu")
+    head0 = MultiHeadPolicy.from_checkpoint_state(held0["policy"])
+    starts = torch.from_numpy(head0.normalizers[0](held0["buffers"]["0"]["obs"].numpy()))
+    reached, _ = model_rollout(model, lambda s: head0(s, 0), starts, cfg.baselines.cril_rollout)
+    probe = reached.reshape(-1, starts.shape[1])
+    assert torch.isfinite(probe).all()
+    assert float(torch.cdist(probe, starts).min(1).values.mean()) > 1e-3, "the model's states are not B_0's"
+    with torch.no_grad():
+        moved = {m: float(((MultiHeadPolicy.from_checkpoint_state(end["policy"])(probe, 0)
+                            - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
+                 for m, (start, end) in runs.items()}
+    assert moved["ss-rl-pathhold"] < 0.7 * moved["ss-rl"], moved
+
+
 def test_jitter_without_stitching_keeps_no_mbts_buffer_and_its_own_sigma(bags, tmp_path):
     """ss-rl-jitter-no-mbts: B_0 is w/o MBTS's (PCA selection on D_0, no stitching models fitted, no
     stitching events) and σ_0 is kept as ss-rl-jitter keeps it."""
