@@ -1,0 +1,154 @@
+"""Where an old head is held, and where it changes, over each later task.
+
+For every finished trial of the given rows (result files, and run directories in ``runs/cache/<key>``), for each
+task k ≥ 1 and old head j < k, with π_prev = π at the end of task k − 1 and π_k = π at the end of task k (the run's
+``task<k>-phase3.pt`` checkpoints), this reports how much head j moved during task k,
+``mean (π_k,j(s) − π_prev,j(s))²`` (the mean of Eq. 13's and the hold terms' squared error), on four sets of states:
+
+* ``own_path``: the states head j of π_prev visits in MuJoCo over the learner's evaluation episodes (reset seeds
+  ``seed*1000 + e``): where its return is earned when task k starts;
+* ``model_path``: the states head j of π_prev reaches from every state of B_j in h = ``cril_rollout`` steps through a
+  one-step model of task j, the pool ``ss-rl-pathhold`` holds head j on (all of B_j's states as starts, so nothing is
+  drawn). The model is the one the ``--models`` row's run of the same seed fitted on D_j, shared by every row, so the
+  rows differ only by their π;
+* ``buffer``: the states of B_j (what Eq. 13 replays; for a row that keeps none, the ``--models`` row's B_j);
+* ``jitter``: 4,096 states of B_j moved by N(0, σ_j² I), σ_j as ``ss-rl-jitter`` sets it (mean distance from a D_j
+  state to its nearest B_j state, over √d), the pool that variant holds head j on (drawn with a fixed seed);
+
+and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path
+and of the jittered pool: whether a pool lies where the head goes. Beside them: head j's return at the end of task
+k − 1 and of task k (the trial's matrix), so a row's loss of return can be set beside where its head moved.
+
+    .venv/bin/python benchmarks/diagnose_hold.py --bags cheetah-vel/m \\
+        --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)|SS-RL+ (own-path hold; not the paper's)" \\
+        --results benchmarks/results/machine-replicate-zen4 --out benchmarks/results/machine-replicate-zen4
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from diagnose_replay import in_row_order, rollout  # noqa: E402  (the same evaluation episodes and row order)
+
+from ssrl_core.bag import load_task_folder  # noqa: E402
+from ssrl_core.baselines.cril import dynamics_from_state, model_rollout  # noqa: E402
+from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
+from ssrl_core.config import LearnConfig  # noqa: E402
+from ssrl_core.policy import MultiHeadPolicy  # noqa: E402
+from ssrl_core.selection import nearest_distance  # noqa: E402
+from ssrl_core.tables import trial_files  # noqa: E402
+
+SETS = ("own_path", "model_path", "buffer", "jitter")
+MODELS_ROW = "SS-RL+ (own-path hold; not the paper's)"
+JITTER_POOL = 4096
+
+
+def moved(before: MultiHeadPolicy, after: MultiHeadPolicy, head: int, states: np.ndarray) -> float:
+    """``mean (after_head(s) − before_head(s))²`` over normalised ``states``."""
+    s = torch.from_numpy(np.asarray(states, dtype=np.float32))
+    with torch.no_grad():
+        return float(((after(s, head) - before(s, head)) ** 2).mean())
+
+
+def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_raw: np.ndarray, model: Any,
+               cfg: LearnConfig, task: Any) -> dict[str, np.ndarray]:
+    """The four sets of states (module docstring), normalised for ``head``."""
+    norm = before.normalizers[head]
+    buf = norm(buffer_raw).astype(np.float32)
+    _, _, _, path = rollout(before.numpy_head(head), task, cfg)
+    reached, _ = model_rollout(model, lambda s: before(s, head), torch.from_numpy(buf), cfg.baselines.cril_rollout)
+    sigma = nearest_distance(norm(data_raw), buf) / math.sqrt(buf.shape[1])
+    rng = np.random.default_rng(0)
+    jitter = buf[rng.integers(len(buf), size=JITTER_POOL)] + sigma * rng.standard_normal((JITTER_POOL, buf.shape[1]))
+    return {"own_path": norm(path).astype(np.float32), "model_path": reached.reshape(-1, buf.shape[1]).numpy(),
+            "buffer": buf, "jitter": jitter.astype(np.float32)}
+
+
+def render(out: list[dict], rows: list[str]) -> str:
+    lines = ["# Where an old head moves during each later task (`benchmarks/diagnose_hold.py`)", "",
+             "Mean squared change of head j of π from the end of task k − 1 to the end of task k, on its own MuJoCo path at",
+             "the task's start, on its model path from B_j (`ss-rl-pathhold`'s pool), on B_j, and on B_j jittered",
+             "(`ss-rl-jitter`'s pool); the distance from its own path to the nearest state of B_j, of the model path and",
+             "of the jittered pool (normalised states); its return at the end of task k − 1 → k.", "",
+             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | return k−1 → k |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in out:
+        c, d = r["change"], r["distance"]
+        lines.append(f"| {r['label']} | {r['seed']} | {r['k']} | {r['j']} | " + " | ".join(f"{c[s]:.4f}" for s in SETS)
+                     + f" | {d['buffer']:.2f} | {d['model_path']:.2f} | {d['jitter']:.2f} | "
+                     + f"{r['return_before']:.1f} → {r['return_after']:.1f} |")
+    lines += ["", "Per row and head j, means over seeds and later tasks k (the return change is summed over k: head j's loss",
+              "from the end of its own task to the end):", "",
+              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | return lost |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for label in rows:
+        for j in sorted({r["j"] for r in out if r["label"] == label}):
+            rs = [r for r in out if r["label"] == label and r["j"] == j]
+            ch = {s: float(np.mean([r["change"][s] for r in rs])) for s in SETS}
+            di = {s: float(np.mean([r["distance"][s] for r in rs])) for s in ("buffer", "model_path", "jitter")}
+            seeds = sorted({r["seed"] for r in rs})
+            lost = float(np.mean([sum(r["return_before"] - r["return_after"] for r in rs if r["seed"] == s) for s in seeds]))
+            lines.append(f"| {label} | {j} | {len(rs)} | " + " | ".join(f"{ch[s]:.4f}" for s in SETS)
+                         + f" | {ch['own_path'] / ch['model_path']:.2f} | {di['buffer']:.2f} | {di['model_path']:.2f} | "
+                         + f"{di['jitter']:.2f} | {lost:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rows", required=True, help="row labels, |-separated, in the report's order")
+    ap.add_argument("--bags", required=True, help="the data folder of the trials, <family>/<quality>")
+    ap.add_argument("--results", default="benchmarks/results/trials", help="trial result files (default: %(default)s)")
+    ap.add_argument("--cache", default="runs/cache", help="run directories (default: %(default)s)")
+    ap.add_argument("--models", default=MODELS_ROW, help="the row whose runs' task models give the model paths "
+                                                       "(default: %(default)s)")
+    ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
+    ap.add_argument("--name", default="", help="file name stem (default: hold-diagnostics-<family>-<quality>)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = [r.strip() for r in args.rows.split("|") if r.strip()]
+    name = args.name or f"hold-diagnostics-{args.bags.replace('/', '-')}"
+    records = [json.loads(p.read_text()) for p in trial_files(args.results)]
+    records = [r for r in records if r["bags"] == args.bags]
+    runs = lambda rec: Path(args.cache) / rec["key"] / "checkpoints"  # noqa: E731
+    models = {rec["config"]["seed"]: load_checkpoint(runs(rec) / "latest.pt")
+              for rec in records if rec["label"] == args.models and (runs(rec) / "latest.pt").exists()}
+    seq, data = load_task_folder(str(Path("bags") / args.bags))
+    out = []
+    for rec in in_row_order([r for r in records if r["label"] in rows], rows):
+        cfg = LearnConfig.from_dict(rec["config"])
+        ends = [runs(rec) / f"task{k}-phase3.pt" for k in range(len(seq))]
+        if cfg.seed not in models or not all(p.exists() for p in ends):
+            print(f"{rec['label']} seed {cfg.seed}: no run directory or no task models of seed {cfg.seed}; skipped")
+            continue
+        cks = [load_checkpoint(p) for p in ends]
+        pis = [MultiHeadPolicy.from_checkpoint_state(c["policy"]) for c in cks]
+        for k in range(1, len(seq)):
+            for j in range(k):
+                own = models[cfg.seed]
+                model = dynamics_from_state(own["method_state"]["pathhold"][str(j)], cfg.baselines.generator_hidden, "cpu")
+                kept = (cks[k - 1].get("buffers") or {}).get(str(j)) or own["buffers"][str(j)]  # a row without B_j: the models row's
+                sets = probe_sets(pis[k - 1], j, kept["obs"].numpy(), data[j].obs, model, cfg, seq[j])
+                out.append({"label": rec["label"], "seed": cfg.seed, "k": k, "j": j,
+                            "change": {s: moved(pis[k - 1], pis[k], j, sets[s]) for s in SETS},
+                            "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in ("buffer", "model_path", "jitter")},
+                            "return_before": rec["matrix"][k - 1][j], "return_after": rec["matrix"][k][j]})
+        print(rec["label"], cfg.seed, "done", flush=True)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
+    report = render(out, rows)
+    (Path(args.out) / f"{name}.md").write_text(report)
+    print(report)
+
+
+if __name__ == "__main__":
+    main()
