@@ -33,7 +33,9 @@ jittered-replay variant without stitching on walker-dir M-R*; *cheetah-vel M-R o
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
 head 0 that kept its error over D_0 still lost its return (README, *A weaker trunk anchor on cheetah-vel M on the Zen 4
-machine*).
+machine*). Measured since: level with SS-RL on cheetah-vel M; the hold acts on the model paths, but head 0's own MuJoCo
+path lies about 4 normalised units from them and from B_0 (README, *The own-path hold variant, and every cheetah-vel M
+row over 20 new episodes, on the Zen 4 machine*).
 """
 
 from __future__ import annotations
