@@ -15,8 +15,9 @@ task k ≥ 1 and old head j < k, with π_prev = π at the end of task k − 1 an
 * ``jitter``: 4,096 states of B_j moved by N(0, σ_j² I), σ_j as ``ss-rl-jitter`` sets it (mean distance from a D_j
   state to its nearest B_j state, over √d), the pool that variant holds head j on (drawn with a fixed seed);
 
-and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path
-and of the jittered pool: whether a pool lies where the head goes. Beside them: head j's return at the end of task
+and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path,
+of the jittered pool and of D_j itself: whether a pool, or the data, lies where the head goes; and the same distance
+from μ_j's own path (its MuJoCo states over the same episodes) to D_j: whether the teacher itself runs off its data. Beside them: head j's return at the end of task
 k − 1 and of task k (the trial's matrix), so a row's loss of return can be set beside where its head moved.
 
     .venv/bin/python benchmarks/diagnose_hold.py --bags cheetah-vel/m \\
@@ -46,8 +47,11 @@ from ssrl_core.config import LearnConfig  # noqa: E402
 from ssrl_core.policy import MultiHeadPolicy  # noqa: E402
 from ssrl_core.selection import nearest_distance  # noqa: E402
 from ssrl_core.tables import trial_files  # noqa: E402
+from ssrl_core.teachers import load_or_train  # noqa: E402
 
 SETS = ("own_path", "model_path", "buffer", "jitter")
+NEAREST = ("buffer", "model_path", "jitter", "data")
+"""What the own path's distance is measured to: three of ``SETS``, and D_j."""
 MODELS_ROW = "SS-RL+ (own-path hold; not the paper's)"
 JITTER_POOL = 4096
 
@@ -61,7 +65,7 @@ def moved(before: MultiHeadPolicy, after: MultiHeadPolicy, head: int, states: np
 
 def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_raw: np.ndarray, model: Any,
                cfg: LearnConfig, task: Any) -> dict[str, np.ndarray]:
-    """The four sets of states (module docstring), normalised for ``head``."""
+    """The four sets of states (module docstring) and D_j, normalised for ``head``."""
     norm = before.normalizers[head]
     buf = norm(buffer_raw).astype(np.float32)
     _, _, _, path = rollout(before.numpy_head(head), task, cfg)
@@ -70,7 +74,7 @@ def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_
     rng = np.random.default_rng(0)
     jitter = buf[rng.integers(len(buf), size=JITTER_POOL)] + sigma * rng.standard_normal((JITTER_POOL, buf.shape[1]))
     return {"own_path": norm(path).astype(np.float32), "model_path": reached.reshape(-1, buf.shape[1]).numpy(),
-            "buffer": buf, "jitter": jitter.astype(np.float32)}
+            "buffer": buf, "jitter": jitter.astype(np.float32), "data": norm(data_raw).astype(np.float32)}
 
 
 def render(out: list[dict], rows: list[str]) -> str:
@@ -79,27 +83,27 @@ def render(out: list[dict], rows: list[str]) -> str:
              "the task's start, on its model path from B_j (`ss-rl-pathhold`'s pool), on B_j, and on B_j jittered",
              "(`ss-rl-jitter`'s pool); the distance from its own path to the nearest state of B_j, of the model path and",
              "of the jittered pool (normalised states); its return at the end of task k − 1 → k.", "",
-             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | return k−1 → k |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return k−1 → k |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in out:
         c, d = r["change"], r["distance"]
         lines.append(f"| {r['label']} | {r['seed']} | {r['k']} | {r['j']} | " + " | ".join(f"{c[s]:.4f}" for s in SETS)
-                     + f" | {d['buffer']:.2f} | {d['model_path']:.2f} | {d['jitter']:.2f} | "
+                     + " | " + " | ".join(f"{d[s]:.2f}" for s in NEAREST) + f" | {r['teacher_to_data']:.2f} | "
                      + f"{r['return_before']:.1f} → {r['return_after']:.1f} |")
     lines += ["", "Per row and head j, means over seeds and later tasks k (the return change is summed over k: head j's loss",
               "from the end of its own task to the end):", "",
-              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | return lost |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return lost |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label in rows:
         for j in sorted({r["j"] for r in out if r["label"] == label}):
             rs = [r for r in out if r["label"] == label and r["j"] == j]
             ch = {s: float(np.mean([r["change"][s] for r in rs])) for s in SETS}
-            di = {s: float(np.mean([r["distance"][s] for r in rs])) for s in ("buffer", "model_path", "jitter")}
+            di = {s: float(np.mean([r["distance"][s] for r in rs])) for s in NEAREST}
             seeds = sorted({r["seed"] for r in rs})
             lost = float(np.mean([sum(r["return_before"] - r["return_after"] for r in rs if r["seed"] == s) for s in seeds]))
             lines.append(f"| {label} | {j} | {len(rs)} | " + " | ".join(f"{ch[s]:.4f}" for s in SETS)
-                         + f" | {ch['own_path'] / ch['model_path']:.2f} | {di['buffer']:.2f} | {di['model_path']:.2f} | "
-                         + f"{di['jitter']:.2f} | {lost:.1f} |")
+                         + f" | {ch['own_path'] / ch['model_path']:.2f} | " + " | ".join(f"{di[s]:.2f}" for s in NEAREST)
+                         + f" | {np.mean([r['teacher_to_data'] for r in rs]):.2f} | {lost:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -123,6 +127,7 @@ def main() -> None:
     models = {rec["config"]["seed"]: load_checkpoint(runs(rec) / "latest.pt")
               for rec in records if rec["label"] == args.models and (runs(rec) / "latest.pt").exists()}
     seq, data = load_task_folder(str(Path("bags") / args.bags))
+    teacher_to_data: dict[tuple[int, int], float] = {}  # μ_j is shared by every row of its seed
     out = []
     for rec in in_row_order([r for r in records if r["label"] in rows], rows):
         cfg = LearnConfig.from_dict(rec["config"])
@@ -138,9 +143,15 @@ def main() -> None:
                 model = dynamics_from_state(own["method_state"]["pathhold"][str(j)], cfg.baselines.generator_hidden, "cpu")
                 kept = (cks[k - 1].get("buffers") or {}).get(str(j)) or own["buffers"][str(j)]  # a row without B_j: the models row's
                 sets = probe_sets(pis[k - 1], j, kept["obs"].numpy(), data[j].obs, model, cfg, seq[j])
+                if (cfg.seed, j) not in teacher_to_data:
+                    teacher = load_or_train(Path(args.cache) / "teachers", data[j], seq[j], cfg)
+                    assert teacher is not None
+                    teacher_path = rollout(teacher.act_raw, seq[j], cfg)[3]
+                    teacher_to_data[cfg.seed, j] = nearest_distance(pis[k - 1].normalizers[j](teacher_path), sets["data"])
                 out.append({"label": rec["label"], "seed": cfg.seed, "k": k, "j": j,
                             "change": {s: moved(pis[k - 1], pis[k], j, sets[s]) for s in SETS},
-                            "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in ("buffer", "model_path", "jitter")},
+                            "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in NEAREST},
+                            "teacher_to_data": teacher_to_data[cfg.seed, j],
                             "return_before": rec["matrix"][k - 1][j], "return_after": rec["matrix"][k][j]})
         print(rec["label"], cfg.seed, "done", flush=True)
     Path(args.out).mkdir(parents=True, exist_ok=True)

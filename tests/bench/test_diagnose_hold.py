@@ -19,7 +19,8 @@ _spec.loader.exec_module(dh)
 def _line(label, seed, k, j, before, after, own=0.2):
     return {"label": label, "seed": seed, "k": k, "j": j,
             "change": {"own_path": own, "model_path": 0.1, "buffer": 0.01, "jitter": 0.05},
-            "distance": {"buffer": 4.0, "model_path": 3.0, "jitter": 2.0}, "return_before": before, "return_after": after}
+            "distance": {"buffer": 4.0, "model_path": 3.0, "jitter": 2.0, "data": 1.5}, "teacher_to_data": 0.5,
+            "return_before": before, "return_after": after}
 
 
 def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds():
@@ -28,8 +29,8 @@ def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds(
              _line("EWC", 0, 1, 0, -100.0, -999.0)]
     report = dh.render(lines, ["SS-RL", "EWC"]).splitlines()
     # seed 0 loses 70 over tasks 1-2, seed 1 loses 0: 35 on average; changes are means over the four records
-    ss_rl = "| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 3.00 | 4.00 | 3.00 | 2.00 | 35.0 |"
-    ewc = "| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | 2.00 | 4.00 | 3.00 | 2.00 | 899.0 |"
+    ss_rl = "| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 3.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 35.0 |"
+    ewc = "| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | 2.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 899.0 |"
     assert report.index(ss_rl) < report.index(ewc)  # in the order of the rows asked for
     reversed_rows = dh.render(lines, ["EWC", "SS-RL"]).splitlines()
     assert reversed_rows.index(ewc) < reversed_rows.index(ss_rl)
@@ -57,6 +58,7 @@ def test_probe_sets_are_the_own_path_the_model_path_from_the_buffer_and_the_jitt
     sets = dh.probe_sets(pi0, 0, buffer, data[0].obs, model, cfg, seq[0])
     norm = pi0.normalizers[0]
     assert np.allclose(sets["buffer"], norm(buffer), atol=1e-6)
+    assert np.allclose(sets["data"], norm(data[0].obs), atol=1e-6)
     assert len(sets["own_path"]) == cfg.eval_episodes * cfg.max_episode_steps  # cheetah episodes never end early
     reached, _ = model_rollout(model, lambda s: pi0(s, 0), torch.from_numpy(sets["buffer"]), cfg.baselines.cril_rollout)
     assert np.array_equal(sets["model_path"], reached.reshape(-1, buffer.shape[1]).numpy())
