@@ -17,8 +17,9 @@ task k ≥ 1 and old head j < k, with π_prev = π at the end of task k − 1 an
 
 and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path,
 of the jittered pool and of D_j itself: whether a pool, or the data, lies where the head goes; and the same distance
-from μ_j's own path (its MuJoCo states over the same episodes) to D_j: whether the teacher itself runs off its data. Beside them: head j's return at the end of task
-k − 1 and of task k (the trial's matrix), so a row's loss of return can be set beside where its head moved.
+from μ_j's own path (its MuJoCo states over the same episodes) to D_j: whether the teacher itself runs off its data.
+Beside them: head j's return at the end of task k − 1 and of task k (the trial's matrix), so a row's loss of return
+can be set beside where its head moved.
 
     .venv/bin/python benchmarks/diagnose_hold.py --bags cheetah-vel/m \\
         --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)|SS-RL+ (own-path hold; not the paper's)" \\
