@@ -181,14 +181,39 @@ class SSRLOwnPath(SSRL):
         self.dynamics = dynamics_from_state(saved, self.cfg.baselines.generator_hidden, self.device) if saved else None
 
 
+def jitter_sigma(data: np.ndarray, buffer: np.ndarray) -> float:
+    """``ss-rl-jitter``'s noise scale σ = c / √d: c the mean distance from a state of ``data`` (D_j) to its nearest state
+    of ``buffer`` (B_j), normalised states of dimension d, so that N(0, σ² I) moves a state about c."""
+    return nearest_distance(data, buffer) / math.sqrt(buffer.shape[1])
+
+
 class HeldOldHeads(SSRL):
-    """SS-RL, plus each old head j held to π as it was before the task on a pool of states per earlier task
-    (``self.pools``, drawn by a subclass when a task starts): phase 1 minimises Eq. (13) unchanged plus
-    λ_r · mean_j (π_j(s̃) - π_prev_j(s̃))², one batch per earlier task (DGR's labels, SS-RL's weight)."""
+    """SS-RL, plus each old head j held to π as it was before the task on a pool of states per earlier task: phase 1
+    minimises Eq. (13) unchanged plus λ_r · mean_j (π_j(s̃) - π_prev_j(s̃))², one batch per earlier task (DGR's labels,
+    SS-RL's weight). When a task starts, each earlier task j that :meth:`held` names draws its pool from B_j's states
+    (:meth:`draw`, the subclass's)."""
 
     def __init__(self, cfg: Any):
         super().__init__(cfg)
         self.pools: Pools = {}
+
+    def held(self) -> dict[int, Any]:
+        """Per finished task j: what its pool is drawn with."""
+        raise NotImplementedError
+
+    def draw(self, task: int, kept: Any, states: torch.Tensor, ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pool of earlier task ``task`` (states and π_prev's actions on them) from ``kept`` and B_task's normalised
+        ``states``."""
+        raise NotImplementedError
+
+    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
+        self.pools = {}
+        if ctx.previous is None:
+            return
+        assert ctx.buffers is not None, "phase 1 passes the stored buffers"
+        for j, kept in sorted(self.held().items()):
+            if j < ctx.task:
+                self.pools[j] = self.draw(j, kept, tensor(policy.normalizers[j](ctx.buffers[j][0]), self.device), ctx)
 
     def extra_loss(self, policy: MultiHeadPolicy, ctx: TaskContext, new_loss: torch.Tensor) -> torch.Tensor:
         if not self.pools:
@@ -219,22 +244,18 @@ class SSRLJitter(HeldOldHeads):
     def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
         pool, chosen, stats = super().build_memory(policy, ctx)
         states = policy.normalizers[ctx.task](np.concatenate([pool[c].obs for c in chosen]))
-        sigma = nearest_distance(host(ctx.obs), states) / math.sqrt(states.shape[1])
+        sigma = jitter_sigma(host(ctx.obs), states)
         self.sigmas[ctx.task] = sigma
         return pool, chosen, {**stats, "jitter_sigma": sigma}
 
-    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
-        self.pools = {}
-        if ctx.previous is None:
-            return
-        assert ctx.buffers is not None, "phase 1 passes the stored buffers"
+    def held(self) -> dict[int, float]:
+        return self.sigmas
+
+    def draw(self, task: int, kept: float, states: torch.Tensor, ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
         n = self.cfg.baselines.generated_pool
-        for j, sigma in sorted(self.sigmas.items()):
-            if j < ctx.task:
-                states = tensor(policy.normalizers[j](ctx.buffers[j][0]), self.device)
-                i = torch.randint(len(states), (n,), generator=ctx.generator, device=states.device)
-                noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
-                self.pools[j] = label_pool(states[i] + sigma * noise, ctx.previous, j)
+        i = torch.randint(len(states), (n,), generator=ctx.generator, device=states.device)
+        noise = torch.randn(n, states.shape[1], generator=ctx.generator, device=states.device)
+        return label_pool(states[i] + kept * noise, ctx.previous, task)
 
     def state(self) -> dict[str, Any]:
         return {**super().state(), "jitter": {str(j): {"sigma": sigma} for j, sigma in self.sigmas.items()}}
@@ -271,19 +292,16 @@ class SSRLPathHold(HeldOldHeads):
         self.dynamics[ctx.task], loss = fit_dynamics(ctx, b.generator_hidden, b.generator_updates, self.device)
         return {**stats, "pathhold_dynamics_loss": loss}
 
-    def begin_task(self, policy: MultiHeadPolicy, ctx: TaskContext) -> None:
-        self.pools = {}
-        if ctx.previous is None:
-            return
-        assert ctx.buffers is not None, "phase 1 passes the stored buffers"
+    def held(self) -> dict[int, Dynamics]:
+        return self.dynamics
+
+    def draw(self, task: int, kept: Dynamics, states: torch.Tensor, ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
         n, h = self.cfg.baselines.generated_pool, self.cfg.baselines.cril_rollout
         previous = ctx.previous
-        for j, model in sorted(self.dynamics.items()):
-            if j < ctx.task:
-                states = tensor(policy.normalizers[j](ctx.buffers[j][0]), self.device)
-                i = torch.randint(len(states), (-(-n // h),), generator=ctx.generator, device=states.device)
-                reached, acts = model_rollout(model, lambda s, j=j: previous(s, j), states[i], h)
-                self.pools[j] = (reached.reshape(-1, states.shape[1])[:n], acts.reshape(-1, acts.shape[-1])[:n])
+        assert previous is not None
+        i = torch.randint(len(states), (-(-n // h),), generator=ctx.generator, device=states.device)
+        reached, acts = model_rollout(kept, lambda s: previous(s, task), states[i], h)
+        return reached.reshape(-1, states.shape[1])[:n], acts.reshape(-1, acts.shape[-1])[:n]
 
     def state(self) -> dict[str, Any]:
         return {**super().state(), "pathhold": {str(j): dynamics_state(m) for j, m in self.dynamics.items()}}
