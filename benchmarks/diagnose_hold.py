@@ -19,7 +19,8 @@ and the mean distance (normalised states) from a state of the own path to its ne
 of the jittered pool and of D_j itself: whether a pool, or the data, lies where the head goes; and the same distance
 from μ_j's own path (its MuJoCo states over the same episodes) to D_j: whether the teacher itself runs off its data.
 Beside them: head j's return at the end of task k − 1 and of task k (the trial's matrix), so a row's loss of return
-can be set beside where its head moved.
+can be set beside where its head moved, and task j's floors over the same episodes (zero action, uniform random:
+:func:`ssrl_core.tables.seed_floors`, cached in ``--cache``).
 
     .venv/bin/python benchmarks/diagnose_hold.py --bags cheetah-vel/m \\
         --rows "SS-RL|SS-RL+ (jittered replay; not the paper's)|SS-RL+ (own-path hold; not the paper's)" \\
@@ -30,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -43,11 +43,12 @@ from diagnose_replay import in_row_order, rollout  # noqa: E402  (the same evalu
 
 from ssrl_core.bag import load_task_folder  # noqa: E402
 from ssrl_core.baselines.cril import dynamics_from_state, model_rollout  # noqa: E402
+from ssrl_core.baselines.replay import jitter_sigma  # noqa: E402
 from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
 from ssrl_core.config import LearnConfig  # noqa: E402
 from ssrl_core.policy import MultiHeadPolicy  # noqa: E402
 from ssrl_core.selection import nearest_distance  # noqa: E402
-from ssrl_core.tables import trial_files  # noqa: E402
+from ssrl_core.tables import seed_floors, trial_files  # noqa: E402
 from ssrl_core.teachers import load_or_train  # noqa: E402
 
 SETS = ("own_path", "model_path", "buffer", "jitter")
@@ -71,7 +72,7 @@ def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_
     buf = norm(buffer_raw).astype(np.float32)
     _, _, _, path = rollout(before.numpy_head(head), task, cfg)
     reached, _ = model_rollout(model, lambda s: before(s, head), torch.from_numpy(buf), cfg.baselines.cril_rollout)
-    sigma = nearest_distance(norm(data_raw), buf) / math.sqrt(buf.shape[1])
+    sigma = jitter_sigma(norm(data_raw), buf)
     rng = np.random.default_rng(0)
     jitter = buf[rng.integers(len(buf), size=JITTER_POOL)] + sigma * rng.standard_normal((JITTER_POOL, buf.shape[1]))
     return {"own_path": norm(path).astype(np.float32), "model_path": reached.reshape(-1, buf.shape[1]).numpy(),
@@ -83,18 +84,19 @@ def render(out: list[dict], rows: list[str]) -> str:
              "Mean squared change of head j of π from the end of task k − 1 to the end of task k, on its own MuJoCo path at",
              "the task's start, on its model path from B_j (`ss-rl-pathhold`'s pool), on B_j, and on B_j jittered",
              "(`ss-rl-jitter`'s pool); the distance from its own path to the nearest state of B_j, of the model path and",
-             "of the jittered pool (normalised states); its return at the end of task k − 1 → k.", "",
-             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return k−1 → k |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "of the jittered pool (normalised states); its return at the end of task k − 1 → k, beside task j's floors",
+             "(zero action, uniform random; in italics).", "",
+             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return k−1 → k | *zero action* | *uniform random* |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for r in out:
         c, d = r["change"], r["distance"]
         lines.append(f"| {r['label']} | {r['seed']} | {r['k']} | {r['j']} | " + " | ".join(f"{c[s]:.4f}" for s in SETS)
                      + " | " + " | ".join(f"{d[s]:.2f}" for s in NEAREST) + f" | {r['teacher_to_data']:.2f} | "
-                     + f"{r['return_before']:.1f} → {r['return_after']:.1f} |")
+                     + f"{r['return_before']:.1f} → {r['return_after']:.1f} | *{r['zero_action']:.1f}* | *{r['uniform_random']:.1f}* |")
     lines += ["", "Per row and head j, means over seeds and later tasks k (the return change is summed over k: head j's loss",
-              "from the end of its own task to the end):", "",
-              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return lost |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "from the end of its own task to the end), and head j's final return beside task j's floors (means over seeds):", "",
+              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return lost | final return | *zero action* | *uniform random* |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label in rows:
         for j in sorted({r["j"] for r in out if r["label"] == label}):
             rs = [r for r in out if r["label"] == label and r["j"] == j]
@@ -102,9 +104,12 @@ def render(out: list[dict], rows: list[str]) -> str:
             di = {s: float(np.mean([r["distance"][s] for r in rs])) for s in NEAREST}
             seeds = sorted({r["seed"] for r in rs})
             lost = float(np.mean([sum(r["return_before"] - r["return_after"] for r in rs if r["seed"] == s) for s in seeds]))
+            last = [max((r for r in rs if r["seed"] == s), key=lambda r: r["k"]) for s in seeds]  # head j at the end
+            final = {f: float(np.mean([r[f] for r in last])) for f in ("return_after", "zero_action", "uniform_random")}
             lines.append(f"| {label} | {j} | {len(rs)} | " + " | ".join(f"{ch[s]:.4f}" for s in SETS)
                          + f" | {ch['own_path'] / ch['model_path']:.2f} | " + " | ".join(f"{di[s]:.2f}" for s in NEAREST)
-                         + f" | {np.mean([r['teacher_to_data'] for r in rs]):.2f} | {lost:.1f} |")
+                         + f" | {np.mean([r['teacher_to_data'] for r in rs]):.2f} | {lost:.1f} | {final['return_after']:.1f} | "
+                         + f"*{final['zero_action']:.1f}* | *{final['uniform_random']:.1f}* |")
     return "\n".join(lines) + "\n"
 
 
@@ -137,6 +142,7 @@ def main() -> None:
             print(f"{rec['label']} seed {cfg.seed}: no run directory or no task models of seed {cfg.seed}; skipped")
             continue
         cks = [load_checkpoint(p) for p in ends]
+        floors = seed_floors(str(Path("bags") / args.bags), [cfg.seed], cfg.eval_episodes, cfg.max_episode_steps, args.cache)[0]
         pis = [MultiHeadPolicy.from_checkpoint_state(c["policy"]) for c in cks]
         for k in range(1, len(seq)):
             for j in range(k):
@@ -153,7 +159,8 @@ def main() -> None:
                             "change": {s: moved(pis[k - 1], pis[k], j, sets[s]) for s in SETS},
                             "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in NEAREST},
                             "teacher_to_data": teacher_to_data[cfg.seed, j],
-                            "return_before": rec["matrix"][k - 1][j], "return_after": rec["matrix"][k][j]})
+                            "return_before": rec["matrix"][k - 1][j], "return_after": rec["matrix"][k][j],
+                            "zero_action": floors[j]["zero action"], "uniform_random": floors[j]["uniform random"]})
         print(rec["label"], cfg.seed, "done", flush=True)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     (Path(args.out) / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")

@@ -5,7 +5,9 @@ model of task j. For every trial of ``--row`` (a row that keeps those models, de
 the end of task j (``task<j>-phase3.pt``, head j right after its own task), rolls head j out over the learner's
 evaluation episodes in MuJoCo, and rolls it from every state of B_j through task j's model for up to ``--horizon``
 steps. Per listed step it gives the mean distance (normalised states) from a state of the MuJoCo path to its nearest
-model state of that step, and back: whether longer rollouts would reach where the head runs.
+model state of that step, and back: whether longer rollouts would reach where the head runs. Beside them, the head's
+return over those episodes and task j's floors over the same episodes (zero action, uniform random;
+:func:`ssrl_core.tables.seed_floors`, cached in ``--cache``).
 
     .venv/bin/python benchmarks/model_reach.py --bags cheetah-vel/m --results benchmarks/results/machine-replicate-zen4
 """
@@ -29,7 +31,7 @@ from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
 from ssrl_core.config import LearnConfig  # noqa: E402
 from ssrl_core.policy import MultiHeadPolicy  # noqa: E402
 from ssrl_core.selection import nearest_distance  # noqa: E402
-from ssrl_core.tables import trial_files  # noqa: E402
+from ssrl_core.tables import seed_floors, trial_files  # noqa: E402
 
 
 def main() -> None:
@@ -46,8 +48,9 @@ def main() -> None:
     j = args.head
     seq, data = load_task_folder(str(Path("bags") / args.bags))
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
-    print(f"| seed | own path → B_{j} | " + " | ".join(f"step {h}: path → model, model → path" for h in steps) + " |")
-    print("|---:|---:|" + "---:|" * len(steps))
+    print(f"| seed | head {j}'s return | *zero action* | *uniform random* | own path → B_{j} | "
+          + " | ".join(f"step {h}: path → model, model → path" for h in steps) + " |")
+    print("|---:|---:|---:|---:|---:|" + "---:|" * len(steps))
     for rec in sorted((r for r in records if r["label"] == args.row and r["bags"] == args.bags), key=lambda r: r["config"]["seed"]):
         cfg = LearnConfig.from_dict(rec["config"])
         run = Path(args.cache) / rec["key"] / "checkpoints"
@@ -59,7 +62,9 @@ def main() -> None:
         model = dynamics_from_state(end["method_state"]["pathhold"][str(j)], cfg.baselines.generator_hidden, "cpu")
         norm = pi.normalizers[j]
         buf = torch.from_numpy(norm(after["buffers"][str(j)]["obs"].numpy()).astype(np.float32))
-        path = norm(rollout(pi.numpy_head(j), seq[j], cfg)[3]).astype(np.float32)
+        ret, _, _, visited = rollout(pi.numpy_head(j), seq[j], cfg)
+        path = norm(visited).astype(np.float32)
+        floors = seed_floors(str(Path("bags") / args.bags), [cfg.seed], cfg.eval_episodes, cfg.max_episode_steps, args.cache)[0][j]
         reached, _ = model_rollout(model, lambda s: pi(s, j), buf, max(steps))
         cells = []
         for h in steps:
@@ -67,7 +72,8 @@ def main() -> None:
             ok = np.isfinite(states).all(1) & (np.abs(states).max(1) < 1e3)  # a rollout that diverged is left out
             cells.append(f"{nearest_distance(path, states[ok]):.2f}, {nearest_distance(states[ok], path):.2f}"
                          + ("" if ok.all() else f" ({ok.mean():.0%} kept)"))
-        print(f"| {cfg.seed} | {nearest_distance(path, buf.numpy()):.2f} | " + " | ".join(cells) + " |", flush=True)
+        print(f"| {cfg.seed} | {ret:.1f} | *{floors['zero action']:.1f}* | *{floors['uniform random']:.1f}* | "
+              f"{nearest_distance(path, buf.numpy()):.2f} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

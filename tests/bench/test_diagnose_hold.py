@@ -20,7 +20,7 @@ def _line(label, seed, k, j, before, after, own=0.2):
     return {"label": label, "seed": seed, "k": k, "j": j,
             "change": {"own_path": own, "model_path": 0.1, "buffer": 0.01, "jitter": 0.05},
             "distance": {"buffer": 4.0, "model_path": 3.0, "jitter": 2.0, "data": 1.5}, "teacher_to_data": 0.5,
-            "return_before": before, "return_after": after}
+            "return_before": before, "return_after": after, "zero_action": -300.0 - seed, "uniform_random": -400.0}
 
 
 def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds():
@@ -29,8 +29,10 @@ def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds(
              _line("EWC", 0, 1, 0, -100.0, -999.0)]
     report = dh.render(lines, ["SS-RL", "EWC"]).splitlines()
     # seed 0 loses 70 over tasks 1-2, seed 1 loses 0: 35 on average; changes are means over the four records
-    ss_rl = "| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 3.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 35.0 |"
-    ewc = "| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | 2.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 899.0 |"
+    # head 0 ends at -170 (seed 0, after task 2) and -100 (seed 1): -135 on average, beside the floors' means
+    ss_rl = ("| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 3.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 35.0 | -135.0 | "
+             "*-300.5* | *-400.0* |")
+    ewc = "| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | 2.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 899.0 | -999.0 | *-300.0* | *-400.0* |"
     assert report.index(ss_rl) < report.index(ewc)  # in the order of the rows asked for
     reversed_rows = dh.render(lines, ["EWC", "SS-RL"]).splitlines()
     assert reversed_rows.index(ewc) < reversed_rows.index(ss_rl)
