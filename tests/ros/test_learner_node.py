@@ -23,24 +23,32 @@ pytestmark = pytest.mark.ros
 
 
 
-def _learner(install, env, bags, run_dir, steps: int) -> subprocess.Popen:
+def _learner(install, env, bags, run_dir, steps: int, *params: str) -> subprocess.Popen:
     return start_node(install, env, "learner_node", f"bags:={bags}", "scale:=smoke", f"steps:={steps}", f"run_dir:={run_dir}",
-                      "method:=ss-rl-no-mbts")
+                      "method:=ss-rl-no-mbts", *params)
 
 
 def test_learner_reports_checkpoints_and_serves_while_training(colcon_install, ros_env, client, tmp_path):
     bags = write_task_folder(tmp_path / "bags")
-    proc = _learner(colcon_install, ros_env, bags, tmp_path / "run", 600)
+    # Training waits for ~/start: /diagnostics is best effort and volatile, so an event published
+    # before this client's subscription is matched (discovery is slow under load) never arrives.
+    proc = _learner(colcon_install, ros_env, bags, tmp_path / "run", 600, "autostart:=false")
     try:
         checkpoints, kinds = [], []
         client.create_subscription(String, "/learner/checkpoint", lambda m: checkpoints.append(m.data), LATCHED)
         client.create_subscription(DiagnosticArray, "/diagnostics",
                                    lambda m: kinds.extend(s.name for s in m.status), SENSOR)
         status = client.create_client(Trigger, "/learner_node/status")
-        assert status.wait_for_service(timeout_sec=60.0)
-        spin_until(client, lambda: any("phase_start" in k for k in kinds), 30.0, "a phase to start")
-        reply = json.loads(call(client, status, Trigger.Request(), timeout=5.0).message)
+        start = client.create_client(Trigger, "/learner_node/start")
+        assert status.wait_for_service(timeout_sec=60.0) and start.wait_for_service(timeout_sec=60.0)
+        spin_until(client, lambda: client.count_publishers("/diagnostics") >= 1, 60.0, "the /diagnostics publisher")
+        assert not json.loads(call(client, status, Trigger.Request(), timeout=10.0).message)["running"], \
+            "autostart:=false waits for ~/start"
+        assert call(client, start, Trigger.Request(), timeout=10.0).success
+        spin_until(client, lambda: any("phase_start" in k for k in kinds), 60.0, "a phase to start")
+        reply = json.loads(call(client, status, Trigger.Request(), timeout=10.0).message)
         assert reply["running"] and not reply["done"], "the node answers while it trains"
+        assert not call(client, start, Trigger.Request(), timeout=10.0).success, "a second ~/start is refused"
         spin_until(client, lambda: len(set(checkpoints)) >= 2 or (checkpoints and checkpoints[-1].endswith("task1-phase3.pt")),
                    120.0, "the checkpoint of the last task")
         spin_until(client, lambda: json.loads(call(client, status, Trigger.Request()).message)["done"], 60.0, "the run to finish")
