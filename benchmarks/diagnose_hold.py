@@ -70,13 +70,14 @@ def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_
     """The four sets of states (module docstring) and D_j, normalised for ``head``."""
     norm = before.normalizers[head]
     buf = norm(buffer_raw).astype(np.float32)
+    data = norm(data_raw)
     _, _, _, path = rollout(before.numpy_head(head), task, cfg)
     reached, _ = model_rollout(model, lambda s: before(s, head), torch.from_numpy(buf), cfg.baselines.cril_rollout)
-    sigma = jitter_sigma(norm(data_raw), buf)
+    sigma = jitter_sigma(data, buf)
     rng = np.random.default_rng(0)
     jitter = buf[rng.integers(len(buf), size=JITTER_POOL)] + sigma * rng.standard_normal((JITTER_POOL, buf.shape[1]))
     return {"own_path": norm(path).astype(np.float32), "model_path": reached.reshape(-1, buf.shape[1]).numpy(),
-            "buffer": buf, "jitter": jitter.astype(np.float32), "data": norm(data_raw).astype(np.float32)}
+            "buffer": buf, "jitter": jitter.astype(np.float32), "data": data.astype(np.float32)}
 
 
 def render(out: list[dict], rows: list[str]) -> str:

@@ -41,11 +41,11 @@ def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds(
 def test_probe_sets_are_the_own_path_the_model_path_from_the_buffer_and_the_jittered_buffer(tmp_path):
     from ssrl_core.bag import load_task_folder
     from ssrl_core.baselines.cril import dynamics_from_state, model_rollout
+    from ssrl_core.baselines.replay import jitter_sigma
     from ssrl_core.checkpoint import load_checkpoint
     from ssrl_core.config import LearnConfig
     from ssrl_core.continual import ContinualLearner
     from ssrl_core.policy import MultiHeadPolicy
-    from ssrl_core.selection import nearest_distance
     from tests.learner.synthetic import write_task_folder
 
     bags = write_task_folder(tmp_path / "bags", n_tasks=2, episodes=4, length=40)
@@ -65,7 +65,7 @@ def test_probe_sets_are_the_own_path_the_model_path_from_the_buffer_and_the_jitt
     reached, _ = model_rollout(model, lambda s: pi0(s, 0), torch.from_numpy(sets["buffer"]), cfg.baselines.cril_rollout)
     assert np.array_equal(sets["model_path"], reached.reshape(-1, buffer.shape[1]).numpy())
     assert len(sets["jitter"]) == dh.JITTER_POOL
-    sigma = nearest_distance(norm(data[0].obs), sets["buffer"]) / math.sqrt(buffer.shape[1])
+    sigma = jitter_sigma(norm(data[0].obs), sets["buffer"])
     spread = np.sqrt(((sets["jitter"][:, None, :] - sets["buffer"][None]) ** 2).sum(-1)).min(1).mean()
     assert 0.3 * sigma * math.sqrt(buffer.shape[1]) < spread < 1.5 * sigma * math.sqrt(buffer.shape[1])
     # a head that did not change moved nowhere; task 1 moved head 0 somewhere
