@@ -58,6 +58,7 @@ class Split:
     settings: tuple[int, int] | None = None
 
     def seeds(self) -> list[int]:
+        """Every seed of any row, sorted (the floors are rolled out for these)."""
         return sorted({s for r in self.rows.values() for s in r["seed"]})
 
 
@@ -69,15 +70,21 @@ def rows_of(results: str | Path, bags: str, seeds: set[int] | None = None, label
     protocol: set[str] = set()
     ceiling: dict[tuple[str, ...], float] = {}
     for path in trial_files(results):
-        r = json.loads(path.read_text())
-        cfg = r["config"]
-        if r.get("bags") != bags or (seeds is not None and cfg["seed"] not in seeds) or (labels and r["label"] not in labels):
-            continue
-        settings.add((cfg["eval_episodes"], cfg["max_episode_steps"]))
-        protocol.add(json.dumps([cfg["teacher"], cfg["teacher_steps"], cfg["steps"], cfg["schedule"]], sort_keys=True))
-        per, learned, forgot = split(r["matrix"])
-        teachers = float(np.mean([t["return"] for t in r["teachers"].values()]))
-        ceiling[tuple(sorted(t["key"] for t in r["teachers"].values()))] = teachers
+        try:
+            r = json.loads(path.read_text())
+            cfg = r["config"]
+            if r.get("bags") != bags or (seeds is not None and cfg["seed"] not in seeds) or (labels and r["label"] not in labels):
+                continue
+            per, learned, forgot = split(r["matrix"])
+            teachers = float(np.mean([t["return"] for t in r["teachers"].values()]))
+            teacher_set = tuple(sorted(t["key"] for t in r["teachers"].values()))
+            run = (cfg["eval_episodes"], cfg["max_episode_steps"])
+            how = json.dumps([cfg["teacher"], cfg["teacher_steps"], cfg["steps"], cfg["schedule"]], sort_keys=True)
+        except (ValueError, KeyError, TypeError, IndexError) as e:
+            raise ValueError(f"{path}: not a readable trial result file ({type(e).__name__}: {e})") from None
+        settings.add(run)
+        protocol.add(how)
+        ceiling[teacher_set] = teachers
         row = found.rows.setdefault(r["label"], {"seed": [], "PER": [], "A": [], "A-T": [], "F": []})
         for k, v in (("seed", cfg["seed"]), ("PER", per), ("A", learned), ("A-T", learned - teachers), ("F", forgot)):
             row[k].append(v)
@@ -90,6 +97,7 @@ def rows_of(results: str | Path, bags: str, seeds: set[int] | None = None, label
 
 
 def _t(a: list[float | None], b: list[float | None]) -> str:
+    """A t cell: Welch's t of mean(a) − mean(b), bold where |t| > 2; – with fewer than MIN_SEEDS values a side."""
     a, b = [v for v in a if v is not None], [v for v in b if v is not None]
     if min(len(a), len(b)) < MIN_SEEDS:
         return "–"
@@ -132,7 +140,10 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--name", default="", help="file stem (default: learned-forgotten-<family>-<quality>[-seeds<S>])")
     a = p.parse_args(argv)
     seeds = {int(s) for s in a.seeds.split(",") if s} or None
-    found = rows_of(a.results, a.bags, seeds, [r for r in a.rows.split("|") if r] or None)
+    try:
+        found = rows_of(a.results, a.bags, seeds, [r for r in a.rows.split("|") if r] or None)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     if not found.rows or found.settings is None:
         raise SystemExit(f"{a.results}: no trial result file of {a.bags}" + (f" at seeds {a.seeds}" if seeds else ""))
     floor_rows = floors(str(Path(a.bags_root) / a.bags), found.seeds(), *found.settings, a.cache)

@@ -85,3 +85,12 @@ def test_trials_of_two_protocols_are_not_mixed(tmp_path):
     with pytest.raises(ValueError, match="do not share one protocol"):
         lf.rows_of(tmp_path, "cheetah-vel/m")
     assert lf.rows_of(tmp_path, "cheetah-vel/m", seeds={0}).rows["SS-RL"]["seed"] == [0]
+
+
+def test_a_broken_result_file_is_named_in_one_line_and_nothing_is_written(tmp_path):
+    _result(tmp_path, f"{1:016x}", "SS-RL", 0, MATRIX)
+    (tmp_path / f"{2:016x}.json").write_text('{"label": "SS-RL", "bags": "cheetah-vel/m", "config": {"seed"')
+    with pytest.raises(SystemExit) as e:
+        lf.main(["--results", str(tmp_path), "--bags", "cheetah-vel/m", "--out", str(tmp_path / "out")])
+    assert str(e.value).startswith(f"{tmp_path / (f'{2:016x}' + '.json')}: not a readable trial result file")
+    assert "\n" not in str(e.value) and not (tmp_path / "out").exists()
