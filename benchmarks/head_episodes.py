@@ -38,6 +38,7 @@ from ssrl_core.evaluate import episode_records
 from ssrl_core.metrics import head_losses, per_bwt
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.tables import MIN_SEEDS, floor_means, mean_std, resolved, seed_floors, trial_files
+from ssrl_core.tables import tested as welch  # resolved(a, b) where each side holds ``least`` values, else None
 from ssrl_core.teachers import load_or_train
 
 
@@ -46,11 +47,6 @@ def summarise(records: list[tuple[float, int, bool]]) -> dict:
     returns = [r for r, _, _ in records]
     se = float(np.std(returns, ddof=1) / math.sqrt(len(returns))) if len(returns) > 1 else None
     return {"mean": float(np.mean(returns)), "se": se, "falls": sum(f for _, _, f in records), "returns": returns}
-
-
-def welch(a: list[float], b: list[float], least: int = MIN_SEEDS) -> float | None:
-    """:func:`ssrl_core.tables.resolved` (Welch's t of mean(a) − mean(b)) where each side holds ``least`` values."""
-    return None if min(len(a), len(b)) < least else resolved(a, b)
 
 
 def _floor_t(values: list[float], first: list[float]) -> float | None:

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ssrl_core.metrics import head_losses, per_bwt
-from ssrl_core.tables import MIN_SEEDS, floors, mean_std, resolved, trial_files
+from ssrl_core.metrics import per_bwt
+from ssrl_core.tables import MIN_SEEDS, floors, mean_std, t_cell, tested, trial_files
 
 
 CEILING = "teachers μ_i on their own tasks (ceiling)"
@@ -38,14 +38,13 @@ CEILING = "teachers μ_i on their own tasks (ceiling)"
 
 
 def split(matrix: list[list[float | None]]) -> tuple[float, float, float | None]:
-    """(PER, A, F) of one Eq. 14 matrix: PER = A − F. A matrix with only its last row (Multitask) has A = PER, F None."""
-    per, _ = per_bwt(matrix)
-    n = len(matrix)
-    losses = head_losses(matrix)
-    if n < 2 or any(v is None for v in losses) or any(matrix[i][i] is None for i in range(n)):
+    """(PER, A, F) of one Eq. 14 matrix: F = (N − 1)/N · BWT and A = PER + F (the mean of a[n][n]). A matrix with only
+    its last row (Multitask) has no BWT: A = PER, F None."""
+    per, bwt = per_bwt(matrix)
+    if bwt is None:
         return per, per, None
-    learned = float(np.mean([matrix[i][i] for i in range(n)]))
-    return per, learned, float(sum(losses) / n)
+    forgot = bwt * (len(matrix) - 1) / len(matrix)
+    return per, per + forgot, forgot
 
 
 @dataclass
@@ -97,12 +96,8 @@ def rows_of(results: str | Path, bags: str, seeds: set[int] | None = None, label
 
 
 def _t(a: list[float | None], b: list[float | None]) -> str:
-    """A t cell: Welch's t of mean(a) − mean(b), bold where |t| > 2; – with fewer than MIN_SEEDS values a side."""
-    a, b = [v for v in a if v is not None], [v for v in b if v is not None]
-    if min(len(a), len(b)) < MIN_SEEDS:
-        return "–"
-    t = resolved(a, b)
-    return "–" if t is None else (f"**{t:+.2f}**" if abs(t) > 2 else f"{t:+.2f}")
+    """The t cell of mean(a) − mean(b) (:func:`ssrl_core.tables.t_cell` of ``tested``), Multitask's missing F left out."""
+    return t_cell(tested([v for v in a if v is not None], [v for v in b if v is not None]))
 
 
 def report(found: Split, bags: str, reference: str, floor_rows: dict[str, list[float]], source: str) -> str:
@@ -144,9 +139,10 @@ def main(argv: list[str] | None = None) -> Path:
         found = rows_of(a.results, a.bags, seeds, [r for r in a.rows.split("|") if r] or None)
     except ValueError as e:
         raise SystemExit(str(e)) from None
-    if not found.rows or found.settings is None:
+    if not found.rows:
         raise SystemExit(f"{a.results}: no trial result file of {a.bags}" + (f" at seeds {a.seeds}" if seeds else ""))
-    floor_rows = floors(str(Path(a.bags_root) / a.bags), found.seeds(), *found.settings, a.cache)
+    episodes, horizon = found.settings  # set whenever a row is found
+    floor_rows = floors(str(Path(a.bags_root) / a.bags), found.seeds(), episodes, horizon, a.cache)
     family, quality = a.bags.split("/")
     stem = a.name or f"learned-forgotten-{family}-{quality}" + (f"-seeds{''.join(map(str, sorted(seeds)))}" if seeds else "")
     out = Path(a.out) / f"{stem}.md"

@@ -442,6 +442,16 @@ def resolved(a: list[float], b: list[float]) -> float | None:
     return diff / se
 
 
+def tested(a: list[float], b: list[float], least: int = MIN_SEEDS) -> float | None:
+    """:func:`resolved` where each side holds at least ``least`` values (the tables' rule for an ordering), else None."""
+    return None if min(len(a), len(b)) < least else resolved(a, b)
+
+
+def t_cell(t: float | None) -> str:
+    """A table cell of Welch's t: – where there is none, in bold where |t| > 2 (resolved)."""
+    return "–" if t is None else (f"**{t:+.2f}**" if abs(t) > 2 else f"{t:+.2f}")
+
+
 def mean_std(values: list[float | None]) -> str:
     """A table cell: "mean ± sample std" of the values given (None left out), the value alone for one, – for none."""
     vals = [v for v in values if v is not None]
@@ -484,22 +494,18 @@ def _against_section(table: str, per: dict[str, list[float]], bwt: dict[str, lis
     labels = [o for o in other if o not in per and not other[o][2] <= keys]
     if not labels:
         return []
-    def cell(t: float | None) -> str:
-        return "–" if t is None else (f"**{t:+.2f}**" if abs(t) > 2 else f"{t:+.2f}")
     md = [f"\n## Against the rows of the {TABLES[table]['title']} table\n\n"
           f"Welch's t of this table's row minus that row, over their result files (same data, scale and teachers), "
           f"PER / BWT; in bold where |t| > 2 (a negative BWT t: this row forgets less). Only rows of at least "
           f"{MIN_SEEDS} seeds are tested.\n\n",
           "| row | " + " | ".join(labels) + " |\n|---|" + "---:|" * len(labels) + "\n"]
-    def tested(a: list[float], b: list[float]) -> float | None:
-        return resolved(a, b) if len(a) >= MIN_SEEDS and len(b) >= MIN_SEEDS else None
     for label, values in per.items():
         cells = []
         for o in labels:
             op, ob, _ = other[o]
             tp = tested(values, op)
             tb = tested(bwt.get(label, []), ob) if tp is not None else None
-            cells.append(f"{cell(tp)} / {cell(tb)}")
+            cells.append(f"{t_cell(tp)} / {t_cell(tb)}")
         md.append(f"| {label} | " + " | ".join(cells) + " |\n")
     return md
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from ssrl_core.metrics import per_bwt
+from ssrl_core.tables import resolved
 
 _spec = importlib.util.spec_from_file_location(
     "learned_forgotten", Path(__file__).resolve().parents[2] / "benchmarks" / "learned_forgotten.py")
@@ -64,8 +65,8 @@ def test_rows_keep_their_bags_and_seeds_and_test_each_row_against_ss_rl(tmp_path
     assert ewc["F"] == pytest.approx([s / 3 for s in range(3)])  # head 0 lost s, head 1 nothing
     md = lf.report(found, "cheetah-vel/m", "SS-RL", {"zero action": [-50.0, -50.0, -50.0]}, str(tmp_path))
     line = [ln for ln in md.splitlines() if ln.startswith("| EWC |")][0]
-    ta = lf.resolved(ewc["A"], ss["A"])
-    tf = lf.resolved(ewc["F"], ss["F"])
+    ta = resolved(ewc["A"], ss["A"])
+    tf = resolved(ewc["F"], ss["F"])
     assert line.endswith(f"| {'**' if abs(ta) > 2 else ''}{ta:+.2f}{'**' if abs(ta) > 2 else ''} | **{tf:+.2f}** |")
     assert "| *zero action* | 3 | -50.0 ± 0.0 | -50.0 ± 0.0 | | | | |" in md.splitlines()
     assert "| *teachers μ_i on their own tasks (ceiling)* | 3 | 0.0 ± 0.0 |" in md
