@@ -35,7 +35,7 @@ from ssrl_ros.runtime import declare_parameters, run_node
 PARAMETERS = {
     "bags": ("bags/cheetah-vel/mr", "folder with task-<i>.mcap of one family and quality"),
     "method": ("ss-rl", "ss-rl, finetune, multitask, ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts, "
-               "ss-rl-coverage, ss-rl-anchored, ss-rl-ownpath, ss-rl-jitter, ss-rl-jitter-no-mbts or ss-rl-pathhold (variants, not the paper's)"),
+               "ss-rl-coverage, ss-rl-anchored, ss-rl-ownpath, ss-rl-jitter, ss-rl-jitter-no-mbts, ss-rl-pathhold or ss-rl-jitter-mix (variants, not the paper's)"),
     "scale": ("bench", "budget preset: smoke, bench or paper"),
     "seed": (0, "seed of the run"),
     "steps": (0, "phase-1 updates per task (0: the scale's default)"),

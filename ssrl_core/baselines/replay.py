@@ -29,6 +29,10 @@ them on walker-dir M-R, and it took three quarters of an SS-RL trial's time ther
 walker-dir M-R on the same machine*). Measured since: level with ``ss-rl-jitter`` on walker-dir M-R, and resolved
 below it on cheetah-vel M-R, where stitching replaces most of some tasks' trajectories (README, *The
 jittered-replay variant without stitching on walker-dir M-R*; *cheetah-vel M-R on one machine with one teacher set*).
+``ss-rl-jitter-mix``, not the paper's either, is ``ss-rl-jitter`` with its hold weighted as DGR weighs its generated
+replay, (1 − r) · Eq. (13) + r · hold with DGR's r: on the old AMD machine's cheetah-vel M, the three baselines that hold
+old heads on generated states at r = 0.85-0.9 lost head 0 by 88-203 (CRIL, t-DGR, DGR) where ``ss-rl-jitter``, at λ_r = 1,
+lost 274 and SS-RL 484 (README, *The jittered hold at DGR's weight*).
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
@@ -219,7 +223,12 @@ class HeldOldHeads(SSRL):
         if not self.pools:
             return new_loss
         held = pooled_replay(self.pools, ctx, lambda j, s, t: imitation_error(policy, j, s, t))
-        return new_loss + self.cfg.lambda_r * held / len(self.pools)
+        return self.mix(new_loss, held, len(self.pools))
+
+    def mix(self, new_loss: torch.Tensor, held: torch.Tensor, pools: int) -> torch.Tensor:
+        """Eq. (13)'s loss and the hold summed over ``pools`` earlier tasks: Eq. (13) + λ_r · (their mean), SS-RL's
+        weight."""
+        return new_loss + self.cfg.lambda_r * held / pools
 
 
 class SSRLJitter(HeldOldHeads):
@@ -263,6 +272,22 @@ class SSRLJitter(HeldOldHeads):
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
         self.sigmas = {int(j): float(a["sigma"]) for j, a in state.get("jitter", {}).items()}
+
+
+class SSRLJitterMix(SSRLJitter):
+    """Variant (not the paper's): ``ss-rl-jitter``, its hold weighted as DGR weighs its generated replay.
+
+    Everything is ``ss-rl-jitter``'s (B_i, σ_i, the jittered pools labelled by π before the task) but the weight:
+    phase 1 minimises (1 − r) · Eq. (13) + r · mean_j (π_j(s̃) − π_prev_j(s̃))² with r = ``dgr_ratio`` (0.85, DGR's
+    own), where ``ss-rl-jitter`` adds the hold at λ_r = 1 beside Eq. (13). Relative to Eq. (13) the hold weighs
+    r / (1 − r) ≈ 5.7 times as much. Eq. (13) itself (its replay of B_j at λ_r included) is unchanged.
+    """
+
+    name = "ss-rl-jitter-mix"
+
+    def mix(self, new_loss: torch.Tensor, held: torch.Tensor, pools: int) -> torch.Tensor:
+        r = self.cfg.baselines.dgr_ratio
+        return (1 - r) * new_loss + r * held / pools
 
 
 class SSRLPathHold(HeldOldHeads):

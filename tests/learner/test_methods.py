@@ -284,3 +284,29 @@ def test_jitter_without_stitching_keeps_no_mbts_buffer_and_its_own_sigma(bags, t
     assert not any("events" in v for v in res["stitching"].values()), res["stitching"]
     assert jit_end["method_state"]["mbts"] is None
     assert jit_end["method_state"]["jitter"]["0"]["sigma"] > 0
+
+
+def test_jitter_mix_variant_is_jitter_with_a_heavier_hold(bags, tmp_path):
+    """ss-rl-jitter-mix: task 0 is ss-rl-jitter's to the bit (no earlier task, nothing to hold: same B_0, σ_0 and
+    head 0); over task 1, weighted (1 − r) · Eq. (13) + r · hold, head 0 changes less on states jittered around B_0
+    than under ss-rl-jitter's Eq. (13) + λ_r · hold."""
+    runs = {}
+    for m in ("ss-rl-jitter", "ss-rl-jitter-mix"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
+        runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
+    (jit0, jit_end), (mix0, mix_end) = runs["ss-rl-jitter"], runs["ss-rl-jitter-mix"]
+    assert torch.equal(jit0["buffers"]["0"]["obs"], mix0["buffers"]["0"]["obs"])
+    assert jit0["policy"]["weights"].keys() == mix0["policy"]["weights"].keys()
+    assert all(torch.equal(v, mix0["policy"]["weights"][k]) for k, v in jit0["policy"]["weights"].items())
+    assert mix_end["method_state"]["jitter"] == jit_end["method_state"]["jitter"]
+    head0 = MultiHeadPolicy.from_checkpoint_state(mix0["policy"])
+    states = head0.normalizers[0](mix0["buffers"]["0"]["obs"].numpy())
+    sigma = mix_end["method_state"]["jitter"]["0"]["sigma"]
+    rng = np.random.default_rng(1)
+    probe = torch.from_numpy((states[rng.integers(len(states), size=2000)]
+                              + sigma * rng.standard_normal((2000, states.shape[1]))).astype(np.float32))
+    with torch.no_grad():
+        moved = {m: float(((MultiHeadPolicy.from_checkpoint_state(end["policy"])(probe, 0)
+                            - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
+                 for m, (start, end) in runs.items()}
+    assert moved["ss-rl-jitter-mix"] < 0.7 * moved["ss-rl-jitter"], moved
