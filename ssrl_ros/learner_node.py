@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ssrl_core.bag import folder_family
-from ssrl_core.config import DEVICE_CHOICES, LearnConfig, default_run_dir
+from ssrl_core.config import DEVICE_CHOICES, METHODS, LearnConfig, default_run_dir
 from ssrl_core.continual import ContinualLearner
 
 from ssrl_ros.qos import LATCHED, SENSOR
@@ -34,8 +34,7 @@ from ssrl_ros.runtime import declare_parameters, run_node
 
 PARAMETERS = {
     "bags": ("bags/cheetah-vel/mr", "folder with task-<i>.mcap of one family and quality"),
-    "method": ("ss-rl", "ss-rl, finetune, multitask, ewc, packnet, dgr, t-dgr, cril, vanilla-er, ss-rl-no-pca, ss-rl-no-mbts, "
-               "ss-rl-coverage, ss-rl-anchored, ss-rl-ownpath, ss-rl-jitter, ss-rl-jitter-no-mbts, ss-rl-pathhold or ss-rl-jitter-mix (variants, not the paper's)"),
+    "method": ("ss-rl", f"{', '.join(METHODS[:-1])} or {METHODS[-1]} (variants, not the paper's)"),
     "scale": ("bench", "budget preset: smoke, bench or paper"),
     "seed": (0, "seed of the run"),
     "steps": (0, "phase-1 updates per task (0: the scale's default)"),

@@ -78,6 +78,12 @@ def imitation_error(policy: MultiHeadPolicy, task: int, states: torch.Tensor, ta
     return ((policy(states, task) - targets) ** 2).mean()
 
 
+def ratio_mix(new_loss: torch.Tensor, replay: torch.Tensor, pools: int, ratio: float) -> torch.Tensor:
+    """DGR's weighting of the new task's loss and the replay summed over ``pools`` earlier tasks:
+    (1 − r) · new + r · (their mean), r = ``ratio``."""
+    return (1 - ratio) * new_loss + ratio * replay / pools
+
+
 class GenerativeReplay(ContinualMethod):
     """Base of DGR, t-DGR and CRIL."""
 
@@ -121,7 +127,7 @@ class GenerativeReplay(ContinualMethod):
         if not self.pools:
             return new_loss
         replay = pooled_replay(self.pools, ctx, lambda j, s, t: self.replay_term(policy, ctx, j, s, t))
-        return (1 - self.ratio) * new_loss + self.ratio * replay / len(self.pools)
+        return ratio_mix(new_loss, replay, len(self.pools), self.ratio)
 
     def replay_term(self, policy: MultiHeadPolicy, ctx: TaskContext, task: int, states: torch.Tensor,
                     targets: torch.Tensor) -> torch.Tensor:

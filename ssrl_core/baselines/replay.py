@@ -53,7 +53,7 @@ import torch
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
 from ssrl_core.baselines.cril import Dynamics, dynamics_from_state, dynamics_state, fit_dynamics, model_rollout
 from ssrl_core.baselines.ewc import AnchoredTrunk
-from ssrl_core.baselines.generative import Pools, imitation_error, label_pool, pooled_replay
+from ssrl_core.baselines.generative import Pools, imitation_error, label_pool, pooled_replay, ratio_mix
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
@@ -286,8 +286,7 @@ class SSRLJitterMix(SSRLJitter):
     name = "ss-rl-jitter-mix"
 
     def mix(self, new_loss: torch.Tensor, held: torch.Tensor, pools: int) -> torch.Tensor:
-        r = self.cfg.baselines.dgr_ratio
-        return (1 - r) * new_loss + r * held / pools
+        return ratio_mix(new_loss, held, pools, self.cfg.baselines.dgr_ratio)
 
 
 class SSRLPathHold(HeldOldHeads):
