@@ -32,7 +32,9 @@ jittered-replay variant without stitching on walker-dir M-R*; *cheetah-vel M-R o
 ``ss-rl-jitter-mix``, not the paper's either, is ``ss-rl-jitter`` with its hold weighted as DGR weighs its generated
 replay, (1 − r) · Eq. (13) + r · hold with DGR's r: on the old AMD machine's cheetah-vel M, the three baselines that hold
 old heads on generated states at r = 0.85-0.9 lost head 0 by 88-203 (CRIL, t-DGR, DGR) where ``ss-rl-jitter``, at λ_r = 1,
-lost 274 and SS-RL 484 (README, *The jittered hold at DGR's weight*).
+lost 274 and SS-RL 484. Measured since (seeds 0-2): level with ``ss-rl-jitter`` on cheetah-vel M, walker-dir M and
+ant-dir M-R, and over 20 new episodes per head on ant-dir M-R resolved below it, by its newest head (README, *The
+jittered hold at DGR's weight*).
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
