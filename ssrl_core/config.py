@@ -21,8 +21,8 @@ from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
            "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored", "ss-rl-ownpath", "ss-rl-jitter",
-           "ss-rl-jitter-no-mbts", "ss-rl-pathhold", "ss-rl-jitter-mix")
-"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and seven variants (``ssrl_core.baselines``)."""
+           "ss-rl-jitter-no-mbts", "ss-rl-pathhold", "ss-rl-jitter-mix", "ss-rl-vaehold")
+"""Learners of this loop: SS-RL, the baselines of the paper, the ablations and eight variants (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = {"cheetah-vel": 30_000, "walker-dir": 30_000, "ant-dir": 60_000}
@@ -162,7 +162,8 @@ class LearnConfig:
     the task on states jittered around B_j), ss-rl-jitter-no-mbts (a variant, not the paper's: ss-rl-jitter with B_i
     selected from D_i without stitching), ss-rl-pathhold (a variant, not the paper's: SS-RL plus old heads held to π
     before the task on the states their own actions reach from B_j through a learned model), ss-rl-jitter-mix (a variant, not
-    the paper's: ss-rl-jitter with its hold weighted as DGR weighs its generated replay)."""
+    the paper's: ss-rl-jitter with its hold weighted as DGR weighs its generated replay), ss-rl-vaehold (a variant, not the
+    paper's: SS-RL plus old heads held to π before the task on states drawn from a VAE of D_j, DGR's generator)."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000

@@ -10,13 +10,13 @@ from ssrl_core.baselines.cril import CRIL
 from ssrl_core.baselines.ewc import EWC
 from ssrl_core.baselines.generative import DGR
 from ssrl_core.baselines.packnet import PackNet
-from ssrl_core.baselines.replay import SSRL, SSRLAnchored, SSRLCoverage, SSRLJitter, SSRLJitterMix, SSRLJitterNoMBTS, SSRLNoMBTS, SSRLNoPCA, SSRLOwnPath, SSRLPathHold, VanillaER
+from ssrl_core.baselines.replay import SSRL, SSRLAnchored, SSRLCoverage, SSRLJitter, SSRLJitterMix, SSRLJitterNoMBTS, SSRLNoMBTS, SSRLNoPCA, SSRLOwnPath, SSRLPathHold, SSRLVAEHold, VanillaER
 from ssrl_core.baselines.tdgr import TDGR
 from ssrl_core.config import BaselineConfig
 
 SEQUENTIAL = {cls.name: cls for cls in (SSRL, ContinualMethod, EWC, PackNet, DGR, TDGR, CRIL, VanillaER, SSRLNoPCA, SSRLNoMBTS,
                                            SSRLCoverage, SSRLAnchored, SSRLOwnPath, SSRLJitter,
-                                           SSRLJitterNoMBTS, SSRLPathHold, SSRLJitterMix)}
+                                           SSRLJitterNoMBTS, SSRLPathHold, SSRLJitterMix, SSRLVAEHold)}
 """Methods that learn the tasks one after another (Multitask is the loop's joint mode)."""
 
 

@@ -35,6 +35,11 @@ old heads on generated states at r = 0.85-0.9 lost head 0 by 88-203 (CRIL, t-DGR
 lost 274 and SS-RL 484. Measured since (seeds 0-2): level with ``ss-rl-jitter`` on cheetah-vel M, walker-dir M and
 ant-dir M-R, and over 20 new episodes per head on ant-dir M-R resolved below it, by its newest head (README, *The
 jittered hold at DGR's weight*).
+``ss-rl-vaehold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, at its weight, on states drawn
+from DGR's generator of D_j (a VAE of the task's states) instead of jittered ones: on the old AMD machine's cheetah-vel M
+the hold's weight was measured not to be why CRIL and t-DGR keep head 0 better than ``ss-rl-jitter`` (``ss-rl-jitter-mix``
+above); the states held, generated from each earlier task's data, are the other difference (README, *The jittered
+hold at DGR's weight*).
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
@@ -55,7 +60,7 @@ import torch
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
 from ssrl_core.baselines.cril import Dynamics, dynamics_from_state, dynamics_state, fit_dynamics, model_rollout
 from ssrl_core.baselines.ewc import AnchoredTrunk
-from ssrl_core.baselines.generative import Pools, imitation_error, label_pool, pooled_replay, ratio_mix
+from ssrl_core.baselines.generative import Pools, StateVAE, fit, imitation_error, label_pool, pooled_replay, ratio_mix
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
@@ -289,6 +294,54 @@ class SSRLJitterMix(SSRLJitter):
 
     def mix(self, new_loss: torch.Tensor, held: torch.Tensor, pools: int) -> torch.Tensor:
         return ratio_mix(new_loss, held, pools, self.cfg.baselines.dgr_ratio)
+
+
+class SSRLVAEHold(HeldOldHeads):
+    """Variant (not the paper's): SS-RL, and each old head held to π before the task on states generated from D_j.
+
+    Phase 2 also fits DGR's generator, a VAE of task i's normalised states D_i (:class:`StateVAE`, DGR's width, latent
+    size and updates, ``generator_hidden`` and ``generator_updates``), kept per task. Phase 3 selects B_i as SS-RL does
+    (stitching, Eqs. 7-11). When task k starts, each earlier task j's VAE draws ``generated_pool`` states, labelled by π
+    as it was before task k (head j), as DGR draws and labels them; phase 1 minimises Eq. (13) unchanged plus
+    λ_r · mean_j (π_j(ŝ) − π_prev_j(ŝ))², one batch per earlier task (:class:`HeldOldHeads`, ``ss-rl-jitter``'s
+    weight). Where ``ss-rl-jitter`` spreads Gaussian noise around B_j, these states are DGR's, drawn from a model of the
+    whole of D_j; where DGR weighs them at r = 0.85 beside a new-task loss without replay, this keeps Eq. (13) and its
+    replay of B_j whole.
+    """
+
+    name = "ss-rl-vaehold"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.vaes: dict[int, StateVAE] = {}
+        """Per finished task j: the VAE of D_j's normalised states (head j's normaliser)."""
+
+    def train_models(self, ctx: TaskContext) -> dict[str, float]:
+        stats = super().train_models(ctx)
+        b = self.cfg.baselines
+        vae = StateVAE(ctx.obs.shape[1], b.generator_hidden).to(self.device)  # initialised on the CPU, then moved
+        loss = fit(vae, ctx.obs, b.generator_updates, ctx.generator)
+        self.vaes[ctx.task] = vae
+        return {**stats, "vaehold_generator_loss": loss}
+
+    def held(self) -> dict[int, StateVAE]:
+        return self.vaes
+
+    def draw(self, task: int, kept: StateVAE, states: torch.Tensor, ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
+        assert ctx.previous is not None
+        return label_pool(kept.sample(self.cfg.baselines.generated_pool, ctx.generator), ctx.previous, task)
+
+    def state(self) -> dict[str, Any]:
+        return {**super().state(), "vaehold": {str(j): {"dim": v.encoder[0].in_features, "weights": v.state_dict()}
+                                               for j, v in self.vaes.items()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        super().load_state(state)
+        self.vaes = {}
+        for j, saved in state.get("vaehold", {}).items():
+            vae = StateVAE(saved["dim"], self.cfg.baselines.generator_hidden)
+            vae.load_state_dict(saved["weights"])
+            self.vaes[int(j)] = vae.to(self.device)
 
 
 class SSRLPathHold(HeldOldHeads):

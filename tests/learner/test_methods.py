@@ -310,3 +310,30 @@ def test_jitter_mix_variant_is_jitter_with_a_heavier_hold(bags, tmp_path):
                             - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
                  for m, (start, end) in runs.items()}
     assert moved["ss-rl-jitter-mix"] < 0.7 * moved["ss-rl-jitter"], moved
+
+
+def test_vaehold_variant_keeps_ss_rl_buffer_and_holds_old_heads_on_generated_states(bags, tmp_path):
+    """ss-rl-vaehold: the same B_0 as SS-RL, a VAE of D_0's states kept per task (saved and loaded whole); over task 1,
+    head 0 changes less on states that VAE draws than SS-RL's head 0 does, and those states are not B_0's."""
+    from ssrl_core.baselines import make_method
+
+    runs = {}
+    for m in ("ss-rl", "ss-rl-vaehold"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
+        runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
+    (plain0, _), (held0, held_end) = runs["ss-rl"], runs["ss-rl-vaehold"]
+    assert torch.equal(plain0["buffers"]["0"]["obs"], held0["buffers"]["0"]["obs"]), "same selection as SS-RL"
+    assert set(held_end["method_state"]["vaehold"]) == {"0", "1"}
+    cfg = _cfg("ss-rl-vaehold")
+    head0 = MultiHeadPolicy.from_checkpoint_state(held0["policy"])
+    method = make_method(cfg, head0.obs_dim, head0.act_dim)
+    method.load_state(held_end["method_state"])
+    probe = method.vaes[0].sample(2000, torch.Generator().manual_seed(3))
+    assert torch.isfinite(probe).all() and float(probe.std(0).mean()) > 0.05, "the VAE draws spread states"
+    starts = torch.from_numpy(head0.normalizers[0](held0["buffers"]["0"]["obs"].numpy()))
+    assert float(torch.cdist(probe, starts).min(1).values.mean()) > 1e-3, "the VAE's states are not B_0's"
+    with torch.no_grad():
+        moved = {m: float(((MultiHeadPolicy.from_checkpoint_state(end["policy"])(probe, 0)
+                            - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
+                 for m, (start, end) in runs.items()}
+    assert moved["ss-rl-vaehold"] < 0.7 * moved["ss-rl"], moved
