@@ -52,8 +52,8 @@ def row_labels(text: str) -> list[str]:
 def _cmd_table(args: argparse.Namespace) -> int:
     import time
 
-    from ssrl_core.tables import (against_rows, existing_results, floor_means, grid, run_grid, seed_floors, task_floor_rows,
-                                  trial_summary, write_table)
+    from ssrl_core.tables import (against_rows, deadline_at, existing_results, floor_means, grid, run_grid, seed_floors,
+                                  task_floor_rows, trial_summary, write_table)
 
     seeds = [int(x) for x in args.seeds.split(",")]
     overrides = ({"steps": args.steps} if args.steps else {}) | (
@@ -77,21 +77,24 @@ def _cmd_table(args: argparse.Namespace) -> int:
         grids = {t: trials for t, trials in grids.items() if trials}
     everything = list({trial.key: trial for trials in grids.values() for trial in trials}.values())
     start = time.time()
-    if args.existing:  # tables of the result files there are; nothing is trained
+    deadline = deadline_at(args.deadline) if args.deadline else None
+    if args.existing:
         done, found_results = existing_results(everything, args.results)
-        missing = sorted({f"{t.label} (seed {t.config['seed']})" for t in everything} -
-                         {f"{t.label} (seed {t.config['seed']})" for t in done})
-        if not done:
-            raise ValueError(f"no result file of these trials in {args.results}")
-        if missing:
-            print(f"not run yet: {', '.join(missing)}")
-        results = dict(zip([t.key for t in done], found_results))
-        grids = {t: [trial for trial in trials if trial.key in results] for t, trials in grids.items()}
-        grids = {t: trials for t, trials in grids.items() if trials}
-        seeds = sorted({t.config["seed"] for t in done})
-    else:
-        results = dict(zip([t.key for t in everything], run_grid(everything, args.cache, args.address or None, args.num_cpus,
-                                                                  args.results, args.device)))
+    else:  # every trial's results, but those a --deadline left unstarted
+        ran = {r["key"]: r for r in run_grid(everything, args.cache, args.address or None, args.num_cpus, args.results,
+                                             args.device, deadline)}
+        done = [t for t in everything if t.key in ran]
+        found_results = [ran[t.key] for t in done]
+    missing = sorted({f"{t.label} (seed {t.config['seed']})" for t in everything} -
+                     {f"{t.label} (seed {t.config['seed']})" for t in done})
+    if not done:
+        raise ValueError(f"no result file of these trials in {args.results}")
+    if missing:
+        print(f"not run yet: {', '.join(missing)}")
+    results = dict(zip([t.key for t in done], found_results))
+    grids = {t: [trial for trial in trials if trial.key in results] for t, trials in grids.items()}
+    grids = {t: trials for t, trials in grids.items() if trials}
+    seeds = sorted({t.config["seed"] for t in done})
     family, quality = Path(args.bags).resolve().parent.name, Path(args.bags).name
     c = everything[0].config
     per_seed_floors = seed_floors(args.bags, seeds, c["eval_episodes"], c["max_episode_steps"], args.cache)  # rolled out once
@@ -264,6 +267,10 @@ def main(argv: list[str] | None = None) -> int:
                         "tested against, e.g. methods for a variant's ablation row (default: none)")
     p.add_argument("--existing", action="store_true",
                    help="train nothing: tables of the result files already in --results, naming the trials not run yet")
+    p.add_argument("--deadline", default="",
+                   help="HH:MM (UTC, its next occurrence): start no trial that, by the wall times of finished trials on "
+                        "the same data (--results), would end after it; those not started are named, and the tables "
+                        "hold the rest (default: none)")
     p.set_defaults(func=_cmd_table)
     p = sub.add_parser("evaluate", help="evaluate every head of a checkpoint in MuJoCo (in-process)")
     p.add_argument("--checkpoint", required=True, help="checkpoint file")

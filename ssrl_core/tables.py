@@ -254,12 +254,45 @@ def _ray_device(device: str, resources: dict[str, float]) -> tuple[int, str]:
     return 1, "cuda"  # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU
 
 
+def trial_estimates(trials: list[Trial], records: list[dict[str, Any]]) -> dict[str, float | None]:
+    """Per trial key, its expected wall seconds from finished trials' ``records`` (result files' contents): the median
+    ``trial_wall_s`` of those of the same method, data and phase-1 updates; failing that, the median over those of the
+    same data, each scaled by :data:`RELATIVE_COST` and updates to this trial's method and updates; None when no
+    record shares its data."""
+    def cost(config: dict[str, Any]) -> float:
+        return RELATIVE_COST.get(config["method"], 1.0) * config["steps"]
+
+    estimates: dict[str, float | None] = {}
+    for t in trials:
+        data = [r for r in records if r.get("data") == folder_hash(t.bags) and r.get("trial_wall_s")]
+        same = [r["trial_wall_s"] for r in data
+                if r["config"]["method"] == t.config["method"] and r["config"]["steps"] == t.config["steps"]]
+        scaled = [r["trial_wall_s"] / cost(r["config"]) * cost(t.config) for r in data]
+        estimates[t.key] = float(np.median(same)) if same else float(np.median(scaled)) if scaled else None
+    return estimates
+
+
+def deadline_at(text: str, now: float | None = None) -> float:
+    """``--deadline``: ``HH:MM`` (UTC) as epoch seconds, its next occurrence after ``now`` (default: the time now)."""
+    import datetime as dt
+
+    match = re.fullmatch(r"([01]?\d|2[0-3]):([0-5]\d)", text.strip())
+    if not match:
+        raise ValueError(f"--deadline {text!r}: expected HH:MM (UTC), e.g. 15:08")
+    now = time.time() if now is None else now
+    today = dt.datetime.fromtimestamp(now, dt.timezone.utc).replace(hour=int(match[1]), minute=int(match[2]),
+                                                                     second=0, microsecond=0)
+    at = today.timestamp()
+    return at if at > now else at + 86400.0
+
+
 class TrialsFailed(ValueError):
     """Some trials of a grid raised; the others finished and their result files are written."""
 
 
 def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cpus: int | None = None,
-             results_dir: str | Path | None = None, device: str = "auto") -> list[dict[str, Any]]:
+             results_dir: str | Path | None = None, device: str = "auto", deadline: float | None = None
+             ) -> list[dict[str, Any]]:
     """Run the trials whose result file is missing as Ray tasks; return every trial's results in order.
 
     The driver reads each data folder once and puts it in Ray's object store; the shared
@@ -271,6 +304,11 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
     go on (:class:`TrialsFailed` at the end). A live line gives done / running / waiting, the
     time so far and an estimate of the time left. With ``device`` auto (where the cluster has
     GPUs) or cuda, each Ray task asks for one GPU, which Ray makes its ``cuda:0``.
+
+    With a ``deadline`` (epoch seconds) a trial starts only when a CPU is free and its estimate
+    (:func:`trial_estimates`, from the result files of ``results_dir`` and the trials finished so far) ends it
+    before the deadline; one with no estimate starts, with a warning. A trial not started is named in the log
+    and left out of the results (its file stays missing, for a later run).
     """
     import ray
 
@@ -313,32 +351,56 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
                 teacher_files[job] = ray.put(files)
             log.info("shared teachers of %d seed(s) ready in %.0f s", len(teacher_jobs), time.time() - start)
             remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=2)(run_trial)
-            pending = {remote.remote(t, cache, data[t.bags], teacher_files.get(job_of.get(t.key)), keys[t.key], where): t
-                       for t in todo}
-            start, finished = time.time(), 0
             cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+            records = [json.loads(p.read_text()) for p in trial_files(results_dir)] if deadline is not None else []
+            waiting, pending, not_started = list(todo), {}, []
+            start, finished = time.time(), 0
+
+            def submit() -> None:  # every trial at once, or with a deadline one per free CPU, as long as it can end
+                estimates = trial_estimates(waiting, records) if deadline is not None else {}
+                while waiting and (deadline is None or len(pending) < cpus):
+                    t = waiting.pop(0)
+                    need = estimates.get(t.key)
+                    if deadline is not None and need is not None and time.time() + need > deadline:
+                        not_started.append(t)
+                        log.warning("not started: %s (seed %d) needs about %.0f s, %.0f s left before the deadline",
+                                    t.label, t.config["seed"], need, deadline - time.time())
+                        continue
+                    if deadline is not None and need is None:
+                        log.warning("%s (seed %d): no finished trial on this data to estimate it by; started",
+                                    t.label, t.config["seed"])
+                    pending[remote.remote(t, cache, data[t.bags], teacher_files.get(job_of.get(t.key)), keys[t.key],
+                                          where)] = t
+
+            submit()
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 trial = pending.pop(done[0])
                 finished += 1
                 try:
                     _write_result(results_dir, trial, ray.get(done[0]))
+                    records.append(json.loads(_result_file(results_dir, trial).read_text()))
                 except Exception as exc:  # RayTaskError from the trial; the others go on
                     cause = getattr(exc, "cause", None) or exc
                     failures.append(f"{trial.label} (seed {trial.config['seed']}): {type(cause).__name__}: {cause}")
                     log.error("trial %s seed %d failed: %s", trial.label, trial.config["seed"], cause)
+                submit()
                 elapsed = time.time() - start
-                left = elapsed / finished * len(pending)  # at the throughput so far
+                left = elapsed / finished * (len(pending) + len(waiting))  # at the throughput so far
                 log.info("%d/%d trials done (%d failed), %d running, %d waiting; %.0f s so far, about %.0f s left",
-                         finished, len(todo), len(failures), min(cpus, len(pending)), max(0, len(pending) - cpus),
-                         elapsed, left if pending else 0)
+                         finished, len(todo), len(failures), min(cpus, len(pending)),
+                         max(0, len(pending) - cpus) + len(waiting), elapsed, left if pending else 0)
+            if not_started:
+                log.warning("%d trial(s) not started before the deadline: %s", len(not_started),
+                            ", ".join(f"{t.label} (seed {t.config['seed']})" for t in not_started))
     finally:
         if started:
             ray.shutdown()
     if failures:
         raise TrialsFailed(f"{len(failures)} of {len(todo)} trials failed (the others are kept): " + "; ".join(failures))
     fresh = {t.key for t in todo}
-    return [{**json.loads(_result_file(results_dir, t).read_text()), "cached": t.key not in fresh} for t in trials]
+    return [{**json.loads(_result_file(results_dir, t).read_text()), "cached": t.key not in fresh} for t in trials
+            if _result_file(results_dir, t).exists()]  # all of them, unless a deadline left some unstarted
 
 
 # --- floors, ceilings and resolved orderings ------------------------------------------
@@ -663,6 +725,6 @@ def trial_summary(trials: list[Trial], results: list[dict[str, Any]]) -> list[di
             for t, r in zip(trials, results)]
 
 
-__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "floor_means", "seed_floors", "task_floors", "task_floor_rows", "per_task_rows", "grid", "resolved", "run_grid", "run_trial",
+__all__ = ["TABLES", "PAPER", "PAPER_BUFFER", "buffer_overrides", "Trial", "TrialsFailed", "existing_results", "floors", "floor_means", "seed_floors", "task_floors", "task_floor_rows", "per_task_rows", "grid", "resolved", "run_grid", "run_trial", "trial_estimates", "deadline_at",
            "train_teachers", "against_rows",
            "write_table", "trial_summary"]

@@ -287,3 +287,62 @@ def test_trial_files_are_the_key_named_files_only(tmp_path):
                  "0123456789ABCDEF.json", "0123456789abcde.json", "README.md"):
         (tmp_path / name).write_text("[]")
     assert [p.name for p in trial_files(tmp_path)] == ["0123456789abcdef.json", "fedcba9876543210.json"]
+
+
+def test_deadline_is_the_next_occurrence_of_a_utc_time_and_a_bad_one_is_refused():
+    from ssrl_core.tables import deadline_at
+
+    now = 1_766_400_000.0  # 2025-12-22 10:40:00 UTC
+    assert deadline_at("15:08", now) == now + (4 * 60 + 28) * 60
+    assert deadline_at("10:39", now) == now - 60 + 86400, "a time already past today is tomorrow's"
+    for bad in ("25:00", "3pm", "15:8", ""):
+        with pytest.raises(ValueError, match="--deadline"):
+            deadline_at(bad, now)
+
+
+def test_estimates_come_from_finished_trials_on_the_same_data(tmp_path):
+    from ssrl_core.tables import RELATIVE_COST, folder_hash, trial_estimates
+
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
+    other = write_task_folder(tmp_path / "walker-dir" / "mr", n_tasks=2, episodes=2, length=20)
+    trials = {t.label: t for t in grid("methods", str(bags), "smoke", [0], steps=20)}
+    ss, fin = trials["SS-RL"], trials["Finetune"]
+
+    def record(t, wall, data=None):
+        return {"data": data or folder_hash(t.bags), "config": t.config, "trial_wall_s": wall}
+
+    elsewhere = record(ss, 999.0, folder_hash(str(other)))
+    assert trial_estimates([ss], [elsewhere]) == {ss.key: None}, "another folder's trials say nothing"
+    est = trial_estimates([ss, fin], [record(fin, 10.0), record(fin, 30.0), elsewhere])
+    assert est[fin.key] == 20.0, "the median of the same method's walls"
+    assert est[ss.key] == pytest.approx(20.0 * RELATIVE_COST["ss-rl"] / RELATIVE_COST["finetune"]), "scaled by cost"
+    assert trial_estimates([ss], [record(ss, 5.0), record(fin, 100.0)]) == {ss.key: 5.0}, "its own method first"
+
+
+@pytest.mark.slow
+def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path):
+    """ssrl table --deadline: by the wall times of finished trials on the same data, a trial that would end after the
+    deadline is not started (no result file, named as not run); one that ends before it runs, and the table holds it."""
+    import time
+
+    from ssrl_core.cli import main
+    from ssrl_core.tables import folder_hash
+
+    bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
+    results = tmp_path / "trials"
+    results.mkdir()
+    for n, t in enumerate(grid("methods", str(bags), "smoke", [5], steps=20)):  # finished trials of another seed
+        wall = {"Finetune": 10.0, "EWC": 1e6}.get(t.label)
+        if wall is not None:
+            record = {"key": f"{n:016x}", "data": folder_hash(str(bags)), "config": t.config, "trial_wall_s": wall}
+            (results / f"{n:016x}.json").write_text(json.dumps(record))
+    trials = {t.label: t for t in grid("methods", str(bags), "smoke", [0], steps=20)}
+    in_an_hour = time.strftime("%H:%M", time.gmtime(time.time() + 3660))
+    argv = ["table", "--table", "methods", "--rows", "Finetune,EWC", "--bags", str(bags), "--scale", "smoke",
+            "--seeds", "0", "--steps", "20", "--cache", str(tmp_path / "cache"), "--results", str(results),
+            "--out", str(tmp_path / "tables"), "--deadline", in_an_hour]
+    assert main(argv) == 0
+    assert (results / f"{trials['Finetune'].key}.json").exists(), "10 s ends within the hour: it ran"
+    assert not (results / f"{trials['EWC'].key}.json").exists(), "about 1e6 s would not: not started"
+    text = next((tmp_path / "tables").glob("methods-*.md")).read_text()
+    assert "| Finetune |" in text and "| EWC |" not in text
