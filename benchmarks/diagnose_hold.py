@@ -14,8 +14,14 @@ task k ≥ 1 and old head j < k, with π_prev = π at the end of task k − 1 an
 * ``buffer``: the states of B_j (what Eq. 13 replays; for a row that keeps none, the ``--models`` row's B_j);
 * ``jitter``: 4,096 states of B_j moved by N(0, σ_j² I), σ_j as ``ss-rl-jitter`` sets it (mean distance from a D_j
   state to its nearest B_j state, over √d), the pool that variant holds head j on (drawn with a fixed seed);
+* ``generated``: 4,096 states drawn (with a fixed seed) from the VAE of D_j that the ``--generator`` row's run of the
+  same seed kept (``ss-rl-vaehold``'s pool; DGR's generator), shared by every row as the model is;
 
-and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path,
+a set whose row has no run of that seed (``--models``, ``--generator``) is left out of the record and shown as –;
+
+where each held pool lies beside D_j (``pools``: the mean distance from a state of B_j, of the jittered pool and of
+the generated pool to its nearest D_j state, and from a D_j state to its nearest pool state: on the data, and how much
+of it the pool reaches); and the mean distance (normalised states) from a state of the own path to its nearest state of B_j, of the model path,
 of the jittered pool and of D_j itself: whether a pool, or the data, lies where the head goes; and the same distance
 from μ_j's own path (its MuJoCo states over the same episodes) to D_j: whether the teacher itself runs off its data.
 Beside them: head j's return at the end of task k − 1 and of task k (the trial's matrix), so a row's loss of return
@@ -43,6 +49,7 @@ from diagnose_replay import in_row_order, rollout  # noqa: E402  (the same evalu
 
 from ssrl_core.bag import load_task_folder  # noqa: E402
 from ssrl_core.baselines.cril import dynamics_from_state, model_rollout  # noqa: E402
+from ssrl_core.baselines.generative import StateVAE  # noqa: E402
 from ssrl_core.baselines.replay import jitter_sigma  # noqa: E402
 from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
 from ssrl_core.config import LearnConfig  # noqa: E402
@@ -51,10 +58,13 @@ from ssrl_core.selection import nearest_distance  # noqa: E402
 from ssrl_core.tables import seed_floors, trial_files  # noqa: E402
 from ssrl_core.teachers import load_or_train  # noqa: E402
 
-SETS = ("own_path", "model_path", "buffer", "jitter")
-NEAREST = ("buffer", "model_path", "jitter", "data")
-"""What the own path's distance is measured to: three of ``SETS``, and D_j."""
+SETS = ("own_path", "model_path", "buffer", "jitter", "generated")
+NEAREST = ("buffer", "model_path", "jitter", "generated", "data")
+POOLS = ("buffer", "jitter", "generated")
+"""The pools whose place beside D_j is measured both ways."""
+"""What the own path's distance is measured to: four of ``SETS``, and D_j."""
 MODELS_ROW = "SS-RL+ (own-path hold; not the paper's)"
+GENERATOR_ROW = "SS-RL+ (VAE-state hold; not the paper's)"
 JITTER_POOL = 4096
 
 
@@ -66,52 +76,94 @@ def moved(before: MultiHeadPolicy, after: MultiHeadPolicy, head: int, states: np
 
 
 def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_raw: np.ndarray, model: Any,
-               cfg: LearnConfig, task: Any) -> dict[str, np.ndarray]:
-    """The four sets of states (module docstring) and D_j, normalised for ``head``."""
+               cfg: LearnConfig, task: Any, vae: Any = None) -> dict[str, np.ndarray]:
+    """The sets of states (module docstring) and D_j, normalised for ``head``; without a ``model`` (or ``vae``) no
+    model path (or generated pool)."""
     norm = before.normalizers[head]
     buf = norm(buffer_raw).astype(np.float32)
     data = norm(data_raw)
     _, _, _, path = rollout(before.numpy_head(head), task, cfg)
-    reached, _ = model_rollout(model, lambda s: before(s, head), torch.from_numpy(buf), cfg.baselines.cril_rollout)
     sigma = jitter_sigma(data, buf)
     rng = np.random.default_rng(0)
     jitter = buf[rng.integers(len(buf), size=JITTER_POOL)] + sigma * rng.standard_normal((JITTER_POOL, buf.shape[1]))
-    return {"own_path": norm(path).astype(np.float32), "model_path": reached.reshape(-1, buf.shape[1]).numpy(),
-            "buffer": buf, "jitter": jitter.astype(np.float32), "data": data.astype(np.float32)}
+    sets = {"own_path": norm(path).astype(np.float32), "buffer": buf, "jitter": jitter.astype(np.float32),
+            "data": data.astype(np.float32)}
+    if model is not None:
+        reached, _ = model_rollout(model, lambda s: before(s, head), torch.from_numpy(buf), cfg.baselines.cril_rollout)
+        sets["model_path"] = reached.reshape(-1, buf.shape[1]).numpy()
+    if vae is not None:
+        sets["generated"] = vae.sample(JITTER_POOL, torch.Generator().manual_seed(0)).numpy()
+    return sets
+
+
+def generated_pool(saved: dict[str, Any], cfg: LearnConfig) -> Any:
+    """The VAE an ``ss-rl-vaehold`` run kept for one task (its checkpoint's ``method_state["vaehold"][j]``)."""
+    vae = StateVAE(saved["dim"], cfg.baselines.generator_hidden)
+    vae.load_state_dict(saved["weights"])
+    return vae
+
+
+def cell(value: float | None, digits: int) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def mean_of(values: list[float | None]) -> float | None:
+    """The mean of the values there are (None where none is)."""
+    there = [v for v in values if v is not None]
+    return float(np.mean(there)) if there else None
 
 
 def render(out: list[dict], rows: list[str]) -> str:
     lines = ["# Where an old head moves during each later task (`benchmarks/diagnose_hold.py`)", "",
              "Mean squared change of head j of π from the end of task k − 1 to the end of task k, on its own MuJoCo path at",
-             "the task's start, on its model path from B_j (`ss-rl-pathhold`'s pool), on B_j, and on B_j jittered",
-             "(`ss-rl-jitter`'s pool); the distance from its own path to the nearest state of B_j, of the model path and",
-             "of the jittered pool (normalised states); its return at the end of task k − 1 → k, beside task j's floors",
-             "(zero action, uniform random; in italics).", "",
-             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return k−1 → k | *zero action* | *uniform random* |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
+             "the task's start, on its model path from B_j (`ss-rl-pathhold`'s pool), on B_j, on B_j jittered",
+             "(`ss-rl-jitter`'s pool) and on states drawn from a VAE of D_j (`ss-rl-vaehold`'s pool); the distance from",
+             "its own path to the nearest state of B_j, of the model path, of the jittered pool, of the generated pool and",
+             "of D_j (normalised states); its return at the end of task k − 1 → k, beside task j's floors (zero action,",
+             "uniform random; in italics). –: no run of that seed to take the model or the VAE from.", "",
+             "| row | seed | task k | head j | change: own path | model path | B_j | jittered | generated | own path → B_j | → model path | → jittered | → generated | → D_j | μ_j's path → D_j | return k−1 → k | *zero action* | *uniform random* |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for r in out:
         c, d = r["change"], r["distance"]
-        lines.append(f"| {r['label']} | {r['seed']} | {r['k']} | {r['j']} | " + " | ".join(f"{c[s]:.4f}" for s in SETS)
-                     + " | " + " | ".join(f"{d[s]:.2f}" for s in NEAREST) + f" | {r['teacher_to_data']:.2f} | "
+        lines.append(f"| {r['label']} | {r['seed']} | {r['k']} | {r['j']} | " + " | ".join(cell(c.get(s), 4) for s in SETS)
+                     + " | " + " | ".join(cell(d.get(s), 2) for s in NEAREST) + f" | {r['teacher_to_data']:.2f} | "
                      + f"{r['return_before']:.1f} → {r['return_after']:.1f} | *{r['zero_action']:.1f}* | *{r['uniform_random']:.1f}* |")
     lines += ["", "Per row and head j, means over seeds and later tasks k (the return change is summed over k: head j's loss",
               "from the end of its own task to the end), and head j's final return beside task j's floors (means over seeds):", "",
-              "| row | head j | records | change: own path | model path | B_j | jittered | own path / model path | own path → B_j | → model path | → jittered | → D_j | μ_j's path → D_j | return lost | final return | *zero action* | *uniform random* |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| row | head j | records | change: own path | model path | B_j | jittered | generated | own path / model path | own path → B_j | → model path | → jittered | → generated | → D_j | μ_j's path → D_j | return lost | final return | *zero action* | *uniform random* |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label in rows:
         for j in sorted({r["j"] for r in out if r["label"] == label}):
             rs = [r for r in out if r["label"] == label and r["j"] == j]
-            ch = {s: float(np.mean([r["change"][s] for r in rs])) for s in SETS}
-            di = {s: float(np.mean([r["distance"][s] for r in rs])) for s in NEAREST}
+            ch = {s: mean_of([r["change"].get(s) for r in rs]) for s in SETS}
+            di = {s: mean_of([r["distance"].get(s) for r in rs]) for s in NEAREST}
+            ratio = None if ch["model_path"] is None else ch["own_path"] / ch["model_path"]
             seeds = sorted({r["seed"] for r in rs})
             lost = float(np.mean([sum(r["return_before"] - r["return_after"] for r in rs if r["seed"] == s) for s in seeds]))
             last = [max((r for r in rs if r["seed"] == s), key=lambda r: r["k"]) for s in seeds]  # head j at the end
             final = {f: float(np.mean([r[f] for r in last])) for f in ("return_after", "zero_action", "uniform_random")}
-            lines.append(f"| {label} | {j} | {len(rs)} | " + " | ".join(f"{ch[s]:.4f}" for s in SETS)
-                         + f" | {ch['own_path'] / ch['model_path']:.2f} | " + " | ".join(f"{di[s]:.2f}" for s in NEAREST)
+            lines.append(f"| {label} | {j} | {len(rs)} | " + " | ".join(cell(ch[s], 4) for s in SETS)
+                         + f" | {cell(ratio, 2)} | " + " | ".join(cell(di[s], 2) for s in NEAREST)
                          + f" | {np.mean([r['teacher_to_data'] for r in rs]):.2f} | {lost:.1f} | {final['return_after']:.1f} | "
                          + f"*{final['zero_action']:.1f}* | *{final['uniform_random']:.1f}* |")
+    lines += ["", "Where each pool lies beside D_j, per row and head j, means over seeds (normalised states): the mean distance",
+              "from a pool state to its nearest D_j state (→ D_j: on the data or off it) and from a D_j state to its nearest",
+              "pool state (D_j →: how much of the data the pool reaches); B_j and the pools are those of the end of task j.", "",
+              "| row | head j | B_j → D_j | D_j → B_j | jittered → D_j | D_j → jittered | generated → D_j | D_j → generated |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for label in rows:
+        for j in sorted({r["j"] for r in out if r["label"] == label}):
+            rs = [r for r in out if r["label"] == label and r["j"] == j and "pools" in r]
+            cells = [cell(mean_of([r["pools"].get(p, {}).get(way) for r in rs]), 2)
+                     for p in POOLS for way in ("to_data", "from_data")]
+            lines.append(f"| {label} | {j} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def pool_places(sets: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Per pool of ``sets`` (B_j, jittered, generated): mean distance from its states to D_j's, and from D_j's to its."""
+    return {p: {"to_data": nearest_distance(sets[p], sets["data"]), "from_data": nearest_distance(sets["data"], sets[p])}
+            for p in POOLS if p in sets}
 
 
 def main() -> None:
@@ -122,6 +174,8 @@ def main() -> None:
     ap.add_argument("--cache", default="runs/cache", help="run directories (default: %(default)s)")
     ap.add_argument("--models", default=MODELS_ROW, help="the row whose runs' task models give the model paths "
                                                        "(default: %(default)s)")
+    ap.add_argument("--generator", default=GENERATOR_ROW, help="the row whose runs' VAEs of D_j give the generated pools "
+                                                             "(default: %(default)s)")
     ap.add_argument("--out", default="benchmarks/results", help="where the Markdown and JSON go (default: %(default)s)")
     ap.add_argument("--name", default="", help="file name stem (default: hold-diagnostics-<family>-<quality>)")
     args = ap.parse_args()
@@ -131,35 +185,46 @@ def main() -> None:
     records = [json.loads(p.read_text()) for p in trial_files(args.results)]
     records = [r for r in records if r["bags"] == args.bags]
     runs = lambda rec: Path(args.cache) / rec["key"] / "checkpoints"  # noqa: E731
-    models = {rec["config"]["seed"]: load_checkpoint(runs(rec) / "latest.pt")
-              for rec in records if rec["label"] == args.models and (runs(rec) / "latest.pt").exists()}
+    def last_state(label: str) -> dict[int, dict[str, Any]]:  # per seed, the method state a row's run ended with
+        return {rec["config"]["seed"]: load_checkpoint(runs(rec) / "latest.pt")
+                for rec in records if rec["label"] == label and (runs(rec) / "latest.pt").exists()}
+
+    models, generators = last_state(args.models), last_state(args.generator)
     seq, data = load_task_folder(str(Path("bags") / args.bags))
     teacher_to_data: dict[tuple[int, int], float] = {}  # μ_j is shared by every row of its seed
     out = []
     for rec in in_row_order([r for r in records if r["label"] in rows], rows):
         cfg = LearnConfig.from_dict(rec["config"])
         ends = [runs(rec) / f"task{k}-phase3.pt" for k in range(len(seq))]
-        if cfg.seed not in models or not all(p.exists() for p in ends):
-            print(f"{rec['label']} seed {cfg.seed}: no run directory or no task models of seed {cfg.seed}; skipped")
+        if not all(p.exists() for p in ends):
+            print(f"{rec['label']} seed {cfg.seed}: no run directory; skipped")
             continue
+        own, gen = models.get(cfg.seed), generators.get(cfg.seed)
+        if own is None:
+            print(f"{rec['label']} seed {cfg.seed}: no {args.models} run of this seed; no model paths")
         cks = [load_checkpoint(p) for p in ends]
         floors = seed_floors(str(Path("bags") / args.bags), [cfg.seed], cfg.eval_episodes, cfg.max_episode_steps, args.cache)[0]
         pis = [MultiHeadPolicy.from_checkpoint_state(c["policy"]) for c in cks]
         for k in range(1, len(seq)):
             for j in range(k):
-                own = models[cfg.seed]
-                model = dynamics_from_state(own["method_state"]["pathhold"][str(j)], cfg.baselines.generator_hidden, "cpu")
-                kept = (cks[k - 1].get("buffers") or {}).get(str(j)) or own["buffers"][str(j)]  # a row without B_j: the models row's
-                sets = probe_sets(pis[k - 1], j, kept["obs"].numpy(), data[j].obs, model, cfg, seq[j])
+                model = None if own is None else dynamics_from_state(own["method_state"]["pathhold"][str(j)],
+                                                                     cfg.baselines.generator_hidden, "cpu")
+                vae = None if gen is None else generated_pool(gen["method_state"]["vaehold"][str(j)], cfg)
+                kept = (cks[k - 1].get("buffers") or {}).get(str(j)) or ((own or gen or {}).get("buffers") or {}).get(str(j))
+                if kept is None:  # a row without B_j takes the models (or generator) row's; here there is none
+                    print(f"{rec['label']} seed {cfg.seed}: no B_{j} of its own and no --models or --generator run; skipped")
+                    continue
+                sets = probe_sets(pis[k - 1], j, kept["obs"].numpy(), data[j].obs, model, cfg, seq[j], vae)
                 if (cfg.seed, j) not in teacher_to_data:
                     teacher = load_or_train(Path(args.cache) / "teachers", data[j], seq[j], cfg)
                     assert teacher is not None
                     teacher_path = rollout(teacher.act_raw, seq[j], cfg)[3]
                     teacher_to_data[cfg.seed, j] = nearest_distance(pis[k - 1].normalizers[j](teacher_path), sets["data"])
                 out.append({"label": rec["label"], "seed": cfg.seed, "k": k, "j": j,
-                            "change": {s: moved(pis[k - 1], pis[k], j, sets[s]) for s in SETS},
-                            "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in NEAREST},
+                            "change": {s: moved(pis[k - 1], pis[k], j, sets[s]) for s in SETS if s in sets},
+                            "distance": {s: nearest_distance(sets["own_path"], sets[s]) for s in NEAREST if s in sets},
                             "teacher_to_data": teacher_to_data[cfg.seed, j],
+                            **({"pools": pool_places(sets)} if k == j + 1 else {}),  # the same pools at every later k
                             "return_before": rec["matrix"][k - 1][j], "return_after": rec["matrix"][k][j],
                             "zero_action": floors[j]["zero action"], "uniform_random": floors[j]["uniform random"]})
         print(rec["label"], cfg.seed, "done", flush=True)

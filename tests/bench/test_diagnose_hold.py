@@ -27,12 +27,16 @@ def test_the_summary_sums_a_heads_loss_over_later_tasks_and_averages_over_seeds(
     lines = [_line("SS-RL", 0, 1, 0, -100.0, -150.0), _line("SS-RL", 0, 2, 0, -150.0, -170.0, own=0.4),
              _line("SS-RL", 1, 1, 0, -100.0, -110.0), _line("SS-RL", 1, 2, 0, -110.0, -100.0, own=0.4),
              _line("EWC", 0, 1, 0, -100.0, -999.0)]
+    # a set no record has (no --generator run) is shown as –; one only some records have is their mean
+    lines[0]["change"]["generated"], lines[0]["distance"]["generated"] = 0.08, 1.0
+    lines[1]["change"]["generated"], lines[1]["distance"]["generated"] = 0.04, 3.0
     report = dh.render(lines, ["SS-RL", "EWC"]).splitlines()
     # seed 0 loses 70 over tasks 1-2, seed 1 loses 0: 35 on average; changes are means over the four records
     # head 0 ends at -170 (seed 0, after task 2) and -100 (seed 1): -135 on average, beside the floors' means
-    ss_rl = ("| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 3.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 35.0 | -135.0 | "
-             "*-300.5* | *-400.0* |")
-    ewc = "| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | 2.00 | 4.00 | 3.00 | 2.00 | 1.50 | 0.50 | 899.0 | -999.0 | *-300.0* | *-400.0* |"
+    ss_rl = ("| SS-RL | 0 | 4 | 0.3000 | 0.1000 | 0.0100 | 0.0500 | 0.0600 | 3.00 | 4.00 | 3.00 | 2.00 | 2.00 | 1.50 | 0.50 | "
+             "35.0 | -135.0 | *-300.5* | *-400.0* |")
+    ewc = ("| EWC | 0 | 1 | 0.2000 | 0.1000 | 0.0100 | 0.0500 | – | 2.00 | 4.00 | 3.00 | 2.00 | – | 1.50 | 0.50 | 899.0 | "
+           "-999.0 | *-300.0* | *-400.0* |")
     assert report.index(ss_rl) < report.index(ewc)  # in the order of the rows asked for
     reversed_rows = dh.render(lines, ["EWC", "SS-RL"]).splitlines()
     assert reversed_rows.index(ewc) < reversed_rows.index(ss_rl)
@@ -74,3 +78,25 @@ def test_probe_sets_are_the_own_path_the_model_path_from_the_buffer_and_the_jitt
     with torch.no_grad():
         s = torch.from_numpy(sets["buffer"])
         assert dh.moved(pi0, pi1, 0, sets["buffer"]) == pytest.approx(float(((pi1(s, 0) - pi0(s, 0)) ** 2).mean()))
+    # without a model no model path; with a VAE of D_0 its pool, drawn with a fixed seed
+    from ssrl_core.baselines.generative import StateVAE
+
+    vae = StateVAE(buffer.shape[1], cfg.baselines.generator_hidden)
+    saved = {"dim": buffer.shape[1], "weights": vae.state_dict()}
+    other = dh.probe_sets(pi0, 0, buffer, data[0].obs, None, cfg, seq[0], dh.generated_pool(saved, cfg))
+    assert "model_path" not in other and "model_path" not in dh.probe_sets(pi0, 0, buffer, data[0].obs, None, cfg, seq[0])
+    assert np.array_equal(other["generated"], vae.sample(dh.JITTER_POOL, torch.Generator().manual_seed(0)).numpy())
+    assert np.array_equal(other["jitter"], sets["jitter"]) and np.array_equal(other["own_path"], sets["own_path"])
+
+
+def test_pool_places_measure_both_ways_and_a_pool_on_one_corner_of_the_data_reaches_little_of_it():
+    data = np.array([[0.0, 0.0], [10.0, 0.0]], dtype=np.float32)
+    sets = {"data": data, "buffer": np.array([[0.0, 1.0]], dtype=np.float32),
+            "jitter": np.array([[0.0, 0.0], [10.0, 0.0]], dtype=np.float32)}
+    places = dh.pool_places(sets)
+    assert set(places) == {"buffer", "jitter"}, "no generated pool, no entry"
+    assert places["buffer"]["to_data"] == pytest.approx(1.0)  # its one state lies 1 from D_j's nearest
+    assert places["buffer"]["from_data"] == pytest.approx((1.0 + math.sqrt(101.0)) / 2)  # the far state is not reached
+    assert places["jitter"] == {"to_data": 0.0, "from_data": 0.0}
+    line = {**_line("SS-RL", 0, 1, 0, -1.0, -1.0), "pools": places}
+    assert "| SS-RL | 0 | 1.00 | 5.52 | 0.00 | 0.00 | – | – |" in dh.render([line], ["SS-RL"])
