@@ -49,7 +49,7 @@ from diagnose_replay import in_row_order, rollout  # noqa: E402  (the same evalu
 
 from ssrl_core.bag import load_task_folder  # noqa: E402
 from ssrl_core.baselines.cril import dynamics_from_state, model_rollout  # noqa: E402
-from ssrl_core.baselines.generative import StateVAE  # noqa: E402
+from ssrl_core.baselines.generative import vae_from_state  # noqa: E402
 from ssrl_core.baselines.replay import jitter_sigma  # noqa: E402
 from ssrl_core.checkpoint import load_checkpoint  # noqa: E402
 from ssrl_core.config import LearnConfig  # noqa: E402
@@ -98,9 +98,7 @@ def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_
 
 def generated_pool(saved: dict[str, Any], cfg: LearnConfig) -> Any:
     """The VAE an ``ss-rl-vaehold`` run kept for one task (its checkpoint's ``method_state["vaehold"][j]``)."""
-    vae = StateVAE(saved["dim"], cfg.baselines.generator_hidden)
-    vae.load_state_dict(saved["weights"])
-    return vae
+    return vae_from_state(saved, cfg.baselines.generator_hidden)
 
 
 def cell(value: float | None, digits: int) -> str:

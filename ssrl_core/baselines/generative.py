@@ -39,6 +39,18 @@ class StateVAE(nn.Module):
         return self.decoder(torch.randn(n, self.latent, generator=gen, device=gen.device))
 
 
+def vae_state(vae: StateVAE) -> dict[str, Any]:
+    """What a checkpoint keeps of a :class:`StateVAE` (its state dimension and weights)."""
+    return {"dim": vae.encoder[0].in_features, "weights": vae.state_dict()}
+
+
+def vae_from_state(saved: dict[str, Any], hidden: int, device: Any = "cpu") -> StateVAE:
+    """Inverse of :func:`vae_state`."""
+    vae = StateVAE(saved["dim"], hidden)
+    vae.load_state_dict(saved["weights"])
+    return vae.to(device)
+
+
 def fit(model: nn.Module, data: torch.Tensor, updates: int, gen: torch.Generator, progress=None, lr: float = 1e-3) -> float:
     """Minimise ``model.loss`` on batches of ``data``; returns the last loss."""
     opt = torch.optim.Adam(model.parameters(), lr=lr)

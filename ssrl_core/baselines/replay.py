@@ -60,7 +60,8 @@ import torch
 from ssrl_core.baselines.base import ContinualMethod, TaskContext
 from ssrl_core.baselines.cril import Dynamics, dynamics_from_state, dynamics_state, fit_dynamics, model_rollout
 from ssrl_core.baselines.ewc import AnchoredTrunk
-from ssrl_core.baselines.generative import Pools, StateVAE, fit, imitation_error, label_pool, pooled_replay, ratio_mix
+from ssrl_core.baselines.generative import (Pools, StateVAE, fit, imitation_error, label_pool, pooled_replay, ratio_mix,
+                                            vae_from_state, vae_state)
 from ssrl_core.device import host, tensor
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
@@ -332,16 +333,12 @@ class SSRLVAEHold(HeldOldHeads):
         return label_pool(kept.sample(self.cfg.baselines.generated_pool, ctx.generator), ctx.previous, task)
 
     def state(self) -> dict[str, Any]:
-        return {**super().state(), "vaehold": {str(j): {"dim": v.encoder[0].in_features, "weights": v.state_dict()}
-                                               for j, v in self.vaes.items()}}
+        return {**super().state(), "vaehold": {str(j): vae_state(v) for j, v in self.vaes.items()}}
 
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
-        self.vaes = {}
-        for j, saved in state.get("vaehold", {}).items():
-            vae = StateVAE(saved["dim"], self.cfg.baselines.generator_hidden)
-            vae.load_state_dict(saved["weights"])
-            self.vaes[int(j)] = vae.to(self.device)
+        hidden = self.cfg.baselines.generator_hidden
+        self.vaes = {int(j): vae_from_state(saved, hidden, self.device) for j, saved in state.get("vaehold", {}).items()}
 
 
 class SSRLPathHold(HeldOldHeads):
