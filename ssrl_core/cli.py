@@ -87,6 +87,9 @@ def _cmd_table(args: argparse.Namespace) -> int:
         found_results = [ran[t.key] for t in done]
     missing = sorted({f"{t.label} (seed {t.config['seed']})" for t in everything} -
                      {f"{t.label} (seed {t.config['seed']})" for t in done})
+    if not done and deadline is not None and not args.existing:
+        raise ValueError(f"--deadline {args.deadline}: no trial could end before it, and none has a result file in "
+                         f"{args.results}")
     if not done:
         raise ValueError(f"no result file of these trials in {args.results}")
     if missing:

@@ -320,7 +320,7 @@ def test_estimates_come_from_finished_trials_on_the_same_data(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path):
+def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path, capsys):
     """ssrl table --deadline: by the wall times of finished trials on the same data, a trial that would end after the
     deadline is not started (no result file, named as not run); one that ends before it runs, and the table holds it."""
     import time
@@ -346,3 +346,7 @@ def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path):
     assert not (results / f"{trials['EWC'].key}.json").exists(), "about 1e6 s would not: not started"
     text = next((tmp_path / "tables").glob("methods-*.md")).read_text()
     assert "| Finetune |" in text and "| EWC |" not in text
+    only_ewc = argv[:argv.index("--rows") + 1] + ["EWC"] + argv[argv.index("--rows") + 2:]
+    capsys.readouterr()
+    assert main(only_ewc) == 2, "nothing could start and nothing is there: one line, no table"
+    assert "--deadline" in (err := capsys.readouterr().err) and "no trial could end before it" in err, err
