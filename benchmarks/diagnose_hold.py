@@ -60,9 +60,9 @@ from ssrl_core.teachers import load_or_train  # noqa: E402
 
 SETS = ("own_path", "model_path", "buffer", "jitter", "generated")
 NEAREST = ("buffer", "model_path", "jitter", "generated", "data")
+"""What the own path's distance is measured to: four of ``SETS``, and D_j."""
 POOLS = ("buffer", "jitter", "generated")
 """The pools whose place beside D_j is measured both ways."""
-"""What the own path's distance is measured to: four of ``SETS``, and D_j."""
 MODELS_ROW = "SS-RL+ (own-path hold; not the paper's)"
 GENERATOR_ROW = "SS-RL+ (VAE-state hold; not the paper's)"
 JITTER_POOL = 4096
@@ -94,11 +94,6 @@ def probe_sets(before: MultiHeadPolicy, head: int, buffer_raw: np.ndarray, data_
     if vae is not None:
         sets["generated"] = vae.sample(JITTER_POOL, torch.Generator().manual_seed(0)).numpy()
     return sets
-
-
-def generated_pool(saved: dict[str, Any], cfg: LearnConfig) -> Any:
-    """The VAE an ``ss-rl-vaehold`` run kept for one task (its checkpoint's ``method_state["vaehold"][j]``)."""
-    return vae_from_state(saved, cfg.baselines.generator_hidden)
 
 
 def cell(value: float | None, digits: int) -> str:
@@ -207,7 +202,8 @@ def main() -> None:
             for j in range(k):
                 model = None if own is None else dynamics_from_state(own["method_state"]["pathhold"][str(j)],
                                                                      cfg.baselines.generator_hidden, "cpu")
-                vae = None if gen is None else generated_pool(gen["method_state"]["vaehold"][str(j)], cfg)
+                vae = None if gen is None else vae_from_state(gen["method_state"]["vaehold"][str(j)],
+                                                              cfg.baselines.generator_hidden)
                 kept = (cks[k - 1].get("buffers") or {}).get(str(j)) or ((own or gen or {}).get("buffers") or {}).get(str(j))
                 if kept is None:  # a row without B_j takes the models (or generator) row's; here there is none
                     print(f"{rec['label']} seed {cfg.seed}: no B_{j} of its own and no --models or --generator run; skipped")

@@ -39,7 +39,9 @@ jittered hold at DGR's weight*).
 from DGR's generator of D_j (a VAE of the task's states) instead of jittered ones: on the old AMD machine's cheetah-vel M
 the hold's weight was measured not to be why CRIL and t-DGR keep head 0 better than ``ss-rl-jitter`` (``ss-rl-jitter-mix``
 above); the states held, generated from each earlier task's data, are the other difference (README, *The jittered
-hold at DGR's weight*).
+hold at DGR's weight*). Measured since (seeds 0-2): level with ``ss-rl-jitter`` on cheetah-vel M, walker-dir M and
+ant-dir M-R, head 0 on cheetah-vel M lost as before; its generated states lie no nearer D_j than the jittered ones
+(README, *The old heads held on generated states*).
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a

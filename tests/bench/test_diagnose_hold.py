@@ -79,11 +79,11 @@ def test_probe_sets_are_the_own_path_the_model_path_from_the_buffer_and_the_jitt
         s = torch.from_numpy(sets["buffer"])
         assert dh.moved(pi0, pi1, 0, sets["buffer"]) == pytest.approx(float(((pi1(s, 0) - pi0(s, 0)) ** 2).mean()))
     # without a model no model path; with a VAE of D_0 its pool, drawn with a fixed seed
-    from ssrl_core.baselines.generative import StateVAE, vae_state
+    from ssrl_core.baselines.generative import StateVAE, vae_from_state, vae_state
 
     vae = StateVAE(buffer.shape[1], cfg.baselines.generator_hidden)
     saved = vae_state(vae)
-    other = dh.probe_sets(pi0, 0, buffer, data[0].obs, None, cfg, seq[0], dh.generated_pool(saved, cfg))
+    other = dh.probe_sets(pi0, 0, buffer, data[0].obs, None, cfg, seq[0], vae_from_state(saved, cfg.baselines.generator_hidden))
     assert "model_path" not in other and "model_path" not in dh.probe_sets(pi0, 0, buffer, data[0].obs, None, cfg, seq[0])
     assert np.array_equal(other["generated"], vae.sample(dh.JITTER_POOL, torch.Generator().manual_seed(0)).numpy())
     assert np.array_equal(other["jitter"], sets["jitter"]) and np.array_equal(other["own_path"], sets["own_path"])
