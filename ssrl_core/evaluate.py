@@ -11,16 +11,19 @@ from ssrl_core.tasks import TaskSpec
 
 
 def episode_records(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, episodes: int, seed: int,
-                    max_episode_steps: int = 1000) -> list[tuple[float, int, bool]]:
+                    max_episode_steps: int = 1000, visited: list[np.ndarray] | None = None) -> list[tuple[float, int, bool]]:
     """(return, steps, fell) of ``episodes`` episodes; episode k resets with ``seed + k`` (as the Simulator).
 
-    ``fell``: the environment terminated the episode before its time limit."""
+    ``fell``: the environment terminated the episode before its time limit. ``visited``, when given, receives every
+    state the policy acted on, in order."""
     env = TaskEnv(task.family, task, max_episode_steps)
     out = []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         total, steps, terminated, truncated = 0.0, 0, False, False
         while not (terminated or truncated):
+            if visited is not None:
+                visited.append(np.asarray(obs, dtype=np.float32))
             action = act(obs)
             if not np.all(np.isfinite(action)):
                 raise ValueError(f"policy produced a non-finite action on {task.name}: {action}")
@@ -30,6 +33,18 @@ def episode_records(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, epi
         out.append((total, steps, bool(terminated)))
     env.close()
     return out
+
+
+def visited_states(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, n: int, seed: int,
+                   max_episode_steps: int = 1000) -> np.ndarray:
+    """The first ``n`` raw states ``act`` acts on in MuJoCo on ``task``, over as many episodes as that takes (episode k
+    resets with ``seed + k``, as :func:`episode_records`)."""
+    visited: list[np.ndarray] = []
+    k = 0
+    while len(visited) < n:
+        episode_records(act, task, 1, seed + k, max_episode_steps, visited)
+        k += 1
+    return np.stack(visited[:n])
 
 
 def episode_returns(act: Callable[[np.ndarray], np.ndarray], task: TaskSpec, episodes: int, seed: int,

@@ -14,6 +14,7 @@ import torch
 
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory
+from ssrl_core.tasks import TaskSpec
 
 
 @dataclass
@@ -40,6 +41,9 @@ class TaskContext:
     progress: Callable[[int], Any] | None = None
     device: torch.device = torch.device("cpu")
     """Where the learner computes (``obs`` and ``actions`` lie there; the generator draws there)."""
+    tasks: tuple[TaskSpec, ...] = ()
+    """The sequence's tasks. No offline method reads them; only the ``ss-rl-simhold`` diagnostic, which rolls old
+    heads out in the simulator."""
 
 
 class ContinualMethod:

@@ -42,6 +42,11 @@ above); the states held, generated from each earlier task's data, are the other 
 hold at DGR's weight*). Measured since (seeds 0-2): level with ``ss-rl-jitter`` on cheetah-vel M, walker-dir M and
 ant-dir M-R, head 0 on cheetah-vel M lost as before; its generated states lie no nearer D_j than the jittered ones
 (README, *The old heads held on generated states*).
+``ss-rl-simhold`` is a diagnostic, not a method: it reads the simulator while it learns, so it is not offline. It
+holds each old head as ``ss-rl-jitter`` does, at its weight, on the states that head visits itself in MuJoCo, drawn
+again when each task starts: ``ss-rl-pathhold`` (below) reached such states through a learned model and was measured
+about 4 normalised units off head 0's own path on cheetah-vel M, so this row asks whether the hold keeps an old head's
+return when its states are the head's own path exactly (README, *The old heads held on their own simulator paths*).
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
 reach from B_j through a learned one-step model instead of jittered ones: on cheetah-vel M the old heads' error on their
 own paths followed their final returns more closely than any other error measured, and across the trunk-anchor rows a
@@ -65,6 +70,7 @@ from ssrl_core.baselines.ewc import AnchoredTrunk
 from ssrl_core.baselines.generative import (Pools, StateVAE, fit, imitation_error, label_pool, pooled_replay, ratio_mix,
                                             vae_from_state, vae_state)
 from ssrl_core.device import host, tensor
+from ssrl_core.evaluate import visited_states
 from ssrl_core.policy import MultiHeadPolicy
 from ssrl_core.selection import Trajectory, coverage_select, nearest_distance, pca_select, random_select, top_return
 from ssrl_core.stitching import MBTSModels, stitch, train_mbts
@@ -388,6 +394,56 @@ class SSRLPathHold(HeldOldHeads):
         super().load_state(state)
         hidden = self.cfg.baselines.generator_hidden
         self.dynamics = {int(j): dynamics_from_state(d, hidden, self.device) for j, d in state.get("pathhold", {}).items()}
+
+
+SIM_POOL_SEED = 10_000_000
+"""Offset of the reset seeds of ``ss-rl-simhold``'s rollouts: far from every evaluation seed (``seed * 1000 + k``)."""
+
+
+class SSRLSimHold(HeldOldHeads):
+    """Diagnostic (not the paper's, and not offline): SS-RL, and each old head held to π before the task on the states
+    it visits itself in the simulator.
+
+    Everything is ``ss-rl-jitter``'s (:class:`HeldOldHeads`: Eq. (13) unchanged plus λ_r · mean_j (π_j(s) −
+    π_prev_j(s))², one batch per earlier task, labelled by π before the task) but the states held: when task k starts,
+    head j of π as it was before task k acts in MuJoCo on task j, from resets no evaluation uses, until it has visited
+    ``generated_pool`` states, and those states are its pool. They are where head j's own actions take it, with no
+    model error: ``ss-rl-pathhold`` reaches such states through a model learned from D_j and was measured about 4
+    normalised units off head 0's own path on cheetah-vel M. This row reads the simulator during learning, so it is no
+    continual *offline* method and no candidate for the tables' goal; it measures whether holding an old head on its
+    own path keeps its return at all at SS-RL's weight (README, *The old heads held on their own simulator paths*).
+    Phase 3 selects B_i as SS-RL does (stitching, Eqs. 7-11).
+    """
+
+    name = "ss-rl-simhold"
+
+    def __init__(self, cfg: Any):
+        super().__init__(cfg)
+        self.learned: list[int] = []
+        """The finished tasks (B_j itself is the loop's, ``ctx.buffers``; the task specs are ``ctx.tasks``)."""
+
+    def build_memory(self, policy: MultiHeadPolicy, ctx: TaskContext) -> tuple[list[Trajectory], list[int], dict[str, float]]:
+        out = super().build_memory(policy, ctx)
+        if ctx.task not in self.learned:
+            self.learned.append(ctx.task)
+        return out
+
+    def held(self) -> dict[int, int]:
+        return {j: j for j in self.learned}
+
+    def draw(self, task: int, kept: int, states: torch.Tensor, ctx: TaskContext) -> tuple[torch.Tensor, torch.Tensor]:
+        previous = ctx.previous
+        assert previous is not None and ctx.tasks, "phase 1 passes π before the task and the sequence's tasks"
+        raw = visited_states(previous.numpy_head(task), ctx.tasks[task], self.cfg.baselines.generated_pool,
+                             SIM_POOL_SEED + ctx.seed * 1_000 + 100 * task, ctx.max_episode_steps)
+        return label_pool(tensor(previous.normalizers[task](raw), states.device), previous, task)
+
+    def state(self) -> dict[str, Any]:
+        return {**super().state(), "simhold": {"learned": list(self.learned)}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        super().load_state(state)
+        self.learned = [int(j) for j in state.get("simhold", {}).get("learned", [])]
 
 
 class SSRLJitterNoMBTS(SSRLJitter):

@@ -337,3 +337,37 @@ def test_vaehold_variant_keeps_ss_rl_buffer_and_holds_old_heads_on_generated_sta
                             - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
                  for m, (start, end) in runs.items()}
     assert moved["ss-rl-vaehold"] < 0.7 * moved["ss-rl"], moved
+
+
+def test_simhold_diagnostic_holds_old_heads_on_their_own_simulator_paths(bags, tmp_path):
+    """ss-rl-simhold: the same B_0 as SS-RL; its pool is the states head 0 visits itself in MuJoCo (from resets no
+    evaluation uses), drawn from π before the task; over task 1 head 0 changes less on its own path than SS-RL's does."""
+    from ssrl_core.baselines.replay import SIM_POOL_SEED
+    from ssrl_core.continual import _phase_seed
+    from ssrl_core.evaluate import visited_states
+
+    runs = {}
+    for m in ("ss-rl", "ss-rl-simhold"):
+        ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
+        runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
+    (plain0, _), (held0, held_end) = runs["ss-rl"], runs["ss-rl-simhold"]
+    assert torch.equal(plain0["buffers"]["0"]["obs"], held0["buffers"]["0"]["obs"]), "same selection as SS-RL"
+    assert held_end["method_state"]["simhold"] == {"learned": [0, 1]}
+    cfg = _cfg("ss-rl-simhold")
+    learner = ContinualLearner(bags, tmp_path / "probe", cfg, progress=False)
+    head0 = MultiHeadPolicy.from_checkpoint_state(held0["policy"])
+    task0 = learner.sequence[0]
+    n = cfg.baselines.generated_pool
+    seed = SIM_POOL_SEED + _phase_seed(cfg.seed, 1, 1) * 1_000
+    path = visited_states(head0.numpy_head(0), task0, n, seed, cfg.max_episode_steps)
+    assert path.shape == (n, head0.obs_dim) and len(np.unique(path, axis=0)) > n // 2, "the head moves the robot"
+    again = visited_states(head0.numpy_head(0), task0, n, seed, cfg.max_episode_steps)
+    assert np.array_equal(path, again), "seeded resets give the same path"
+    evaluated = visited_states(head0.numpy_head(0), task0, n, cfg.seed * 1000, cfg.max_episode_steps)
+    assert not np.array_equal(path, evaluated), "the pool's resets are not the evaluation's"
+    probe = torch.from_numpy(head0.normalizers[0](path))
+    with torch.no_grad():
+        moved = {m: float(((MultiHeadPolicy.from_checkpoint_state(end["policy"])(probe, 0)
+                            - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
+                 for m, (start, end) in runs.items()}
+    assert moved["ss-rl-simhold"] < 0.7 * moved["ss-rl"], moved
