@@ -255,17 +255,20 @@ def _ray_device(device: str, resources: dict[str, float]) -> tuple[int, str]:
     return 1, "cuda"  # Ray sets CUDA_VISIBLE_DEVICES to the task's GPU
 
 
-def trial_estimates(trials: list[Trial], records: list[dict[str, Any]]) -> dict[str, float | None]:
+def trial_estimates(trials: list[Trial], records: list[dict[str, Any]], cpu: str | None = None) -> dict[str, float | None]:
     """Per trial key, its expected wall seconds from finished trials' ``records`` (result files' contents): the median
     ``trial_wall_s`` of those of the same method, data and phase-1 updates; failing that, the median over those of the
     same data, each scaled by :data:`RELATIVE_COST` and updates to this trial's method and updates; None when no
-    record shares its data."""
+    record shares its data. With ``cpu`` (the CPU model the trials will run on), only the records of that CPU count
+    where the data has any, since one trial's wall differs by CPU type; otherwise all of them."""
     def cost(config: dict[str, Any]) -> float:
         return RELATIVE_COST.get(config["method"], 1.0) * config["steps"]
 
     estimates: dict[str, float | None] = {}
     for t in trials:
         data = [r for r in records if r.get("data") == folder_hash(t.bags) and r.get("trial_wall_s")]
+        if cpu is not None and any(r.get("cpu") == cpu for r in data):
+            data = [r for r in data if r.get("cpu") == cpu]
         same = [r["trial_wall_s"] for r in data
                 if r["config"]["method"] == t.config["method"] and r["config"]["steps"] == t.config["steps"]]
         scaled = [r["trial_wall_s"] / cost(r["config"]) * cost(t.config) for r in data]
@@ -307,7 +310,8 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
     GPUs) or cuda, each Ray task asks for one GPU, which Ray makes its ``cuda:0``.
 
     With a ``deadline`` (epoch seconds) a trial starts only when a CPU is free and its estimate
-    (:func:`trial_estimates`, from the result files of ``results_dir`` and the trials finished so far) ends it
+    (:func:`trial_estimates`, from the result files of ``results_dir`` and the trials finished so far, those of this
+    machine's CPU model first when Ray runs locally) ends it
     before the deadline; one with no estimate starts, with a warning. A trial not started is named in the log
     and left out of the results (its file stays missing, for a later run).
     """
@@ -354,11 +358,12 @@ def run_grid(trials: list[Trial], cache: str, address: str | None = None, num_cp
             remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=2)(run_trial)
             cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
             records = [json.loads(p.read_text()) for p in trial_files(results_dir)] if deadline is not None else []
+            here = cpu_model() if address is None else None  # a local Ray runs the trials on this machine's CPU
             waiting, pending, not_started = list(todo), {}, []
             start, finished = time.time(), 0
 
             def submit() -> None:  # every trial at once, or with a deadline one per free CPU, as long as it can end
-                estimates = trial_estimates(waiting, records) if deadline is not None else {}
+                estimates = trial_estimates(waiting, records, here) if deadline is not None else {}
                 while waiting and (deadline is None or len(pending) < cpus):
                     t = waiting.pop(0)
                     need = estimates.get(t.key)

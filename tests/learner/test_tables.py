@@ -317,6 +317,10 @@ def test_estimates_come_from_finished_trials_on_the_same_data(tmp_path):
     assert est[fin.key] == 20.0, "the median of the same method's walls"
     assert est[ss.key] == pytest.approx(20.0 * RELATIVE_COST["ss-rl"] / RELATIVE_COST["finetune"]), "scaled by cost"
     assert trial_estimates([ss], [record(ss, 5.0), record(fin, 100.0)]) == {ss.key: 5.0}, "its own method first"
+    here, there = {**record(fin, 40.0), "cpu": "A"}, {**record(fin, 400.0), "cpu": "B"}
+    assert trial_estimates([fin], [here, there], cpu="A") == {fin.key: 40.0}, "this CPU's records first"
+    assert trial_estimates([fin], [here, there], cpu="C") == {fin.key: 220.0}, "no record of this CPU: all of them"
+    assert trial_estimates([fin], [here, there]) == {fin.key: 220.0}
 
 
 @pytest.mark.slow
