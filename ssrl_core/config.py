@@ -21,9 +21,9 @@ from ssrl_core.tasks import check_family
 
 METHODS = ("ss-rl", "finetune", "multitask", "ewc", "packnet", "dgr", "t-dgr", "cril", "vanilla-er", "ss-rl-no-pca",
            "ss-rl-no-mbts", "ss-rl-coverage", "ss-rl-anchored", "ss-rl-ownpath", "ss-rl-jitter",
-           "ss-rl-jitter-no-mbts", "ss-rl-pathhold", "ss-rl-jitter-mix", "ss-rl-vaehold", "ss-rl-simhold")
-"""Learners of this loop: SS-RL, the baselines of the paper, the ablations, eight variants and one diagnostic that reads
-the simulator while it learns (``ssrl_core.baselines``)."""
+           "ss-rl-jitter-no-mbts", "ss-rl-pathhold", "ss-rl-jitter-mix", "ss-rl-vaehold", "ss-rl-simhold", "ss-rl-simhold-mix")
+"""Learners of this loop: SS-RL, the baselines of the paper, the ablations, eight variants and two diagnostics that read
+the simulator while they learn (``ssrl_core.baselines``)."""
 DEVICE_CHOICES = "auto (a CUDA GPU when there is one), cpu, cuda or cuda:N"
 """Where a run computes (:func:`ssrl_core.device.resolve_device`); not a config field: it is where a run happens."""
 BENCH_TEACHER_STEPS = {"cheetah-vel": 30_000, "walker-dir": 30_000, "ant-dir": 60_000}
@@ -166,7 +166,8 @@ class LearnConfig:
     the paper's: ss-rl-jitter with its hold weighted as DGR weighs its generated replay), ss-rl-vaehold (a variant, not the
     paper's: SS-RL plus old heads held to π before the task on states drawn from a VAE of D_j, DGR's generator),
     ss-rl-simhold (a diagnostic, not offline: SS-RL plus old heads held to π before the task on the states each visits
-    itself in the simulator)."""
+    itself in the simulator), ss-rl-simhold-mix (a diagnostic, not offline: ss-rl-simhold with its hold weighted as DGR
+    weighs its generated replay)."""
     seed: int = 0
     """Seed of every phase (phase seeds derive from it, the task and the phase)."""
     steps: int = 150_000

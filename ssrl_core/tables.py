@@ -57,7 +57,8 @@ TABLES: dict[str, dict[str, Any]] = {
         ("SS-RL+ (own-path hold; not the paper's)", "ss-rl-pathhold", {}),
         ("SS-RL+ (jittered hold at DGR's weight; not the paper's)", "ss-rl-jitter-mix", {}),
         ("SS-RL+ (VAE-state hold; not the paper's)", "ss-rl-vaehold", {}),
-        ("SS-RL+ (simulator-path hold; a diagnostic, not offline)", "ss-rl-simhold", {})]},
+        ("SS-RL+ (simulator-path hold; a diagnostic, not offline)", "ss-rl-simhold", {}),
+        ("SS-RL+ (simulator-path hold at DGR's weight; a diagnostic, not offline)", "ss-rl-simhold-mix", {})]},
     "buffer": {"title": "Buffer size (Table IV)", "rows": [
         (f"SS-RL, buffer {n}", "ss-rl", {"buffer_paper": n}) for n in (50, 100, 150, 200, 300)]},
     "lambda": {"title": "Replay coefficient λ_r (Table V)", "rows": [
@@ -113,7 +114,7 @@ PAPER: dict[tuple[str, str], dict[str, tuple[float | None, ...]]] = {
 """The paper's (PER, BWT) per family (ant-dir, walker-dir, cheetah-vel), per (table, quality) and row label."""
 PAPER_FAMILIES = ("ant-dir", "walker-dir", "cheetah-vel")
 
-RELATIVE_COST = {"ss-rl": 1.5, "ss-rl-no-pca": 1.5, "ss-rl-coverage": 1.5, "ss-rl-anchored": 1.5, "ss-rl-ownpath": 1.6, "ss-rl-jitter": 1.5, "ss-rl-jitter-mix": 1.5, "ss-rl-vaehold": 1.6, "ss-rl-simhold": 1.5, "ss-rl-jitter-no-mbts": 1.1, "ss-rl-pathhold": 1.6, "multitask": 1.3, "cril": 1.2, "vanilla-er": 1.1,
+RELATIVE_COST = {"ss-rl": 1.5, "ss-rl-no-pca": 1.5, "ss-rl-coverage": 1.5, "ss-rl-anchored": 1.5, "ss-rl-ownpath": 1.6, "ss-rl-jitter": 1.5, "ss-rl-jitter-mix": 1.5, "ss-rl-vaehold": 1.6, "ss-rl-simhold": 1.5, "ss-rl-simhold-mix": 1.5, "ss-rl-jitter-no-mbts": 1.1, "ss-rl-pathhold": 1.6, "multitask": 1.3, "cril": 1.2, "vanilla-er": 1.1,
                  "ss-rl-no-mbts": 1.05, "t-dgr": 1.0, "dgr": 1.0, "ewc": 1.0, "packnet": 1.0, "finetune": 0.7}
 """Wall time of a trial relative to a plain one (measured at bench scale); longest trials are started first."""
 

@@ -10,15 +10,16 @@ from ssrl_core.baselines.cril import CRIL
 from ssrl_core.baselines.ewc import EWC
 from ssrl_core.baselines.generative import DGR
 from ssrl_core.baselines.packnet import PackNet
-from ssrl_core.baselines.replay import SSRL, SSRLAnchored, SSRLCoverage, SSRLJitter, SSRLJitterMix, SSRLJitterNoMBTS, SSRLNoMBTS, SSRLNoPCA, SSRLOwnPath, SSRLPathHold, SSRLSimHold, SSRLVAEHold, VanillaER
+from ssrl_core.baselines.replay import SSRL, SSRLAnchored, SSRLCoverage, SSRLJitter, SSRLJitterMix, SSRLJitterNoMBTS, SSRLNoMBTS, SSRLNoPCA, SSRLOwnPath, SSRLPathHold, SSRLSimHold, SSRLSimHoldMix, SSRLVAEHold, VanillaER
 from ssrl_core.baselines.tdgr import TDGR
 from ssrl_core.config import BaselineConfig
 
 SEQUENTIAL = {cls.name: cls for cls in (SSRL, ContinualMethod, EWC, PackNet, DGR, TDGR, CRIL, VanillaER, SSRLNoPCA, SSRLNoMBTS,
                                            SSRLCoverage, SSRLAnchored, SSRLOwnPath, SSRLJitter,
-                                           SSRLJitterNoMBTS, SSRLPathHold, SSRLJitterMix, SSRLVAEHold, SSRLSimHold)}
+                                           SSRLJitterNoMBTS, SSRLPathHold, SSRLJitterMix, SSRLVAEHold, SSRLSimHold,
+                                           SSRLSimHoldMix)}
 """Methods that learn the tasks one after another (Multitask is the loop's joint mode), and the ``ss-rl-simhold``
-diagnostic."""
+and ``ss-rl-simhold-mix`` diagnostics."""
 
 
 def make_method(cfg: Any, obs_dim: int, act_dim: int, device: Any = None) -> ContinualMethod:

@@ -446,6 +446,22 @@ class SSRLSimHold(HeldOldHeads):
         self.learned = [int(j) for j in state.get("simhold", {}).get("learned", [])]
 
 
+class SSRLSimHoldMix(SSRLSimHold):
+    """Diagnostic (not the paper's, and not offline): ``ss-rl-simhold``, its hold weighted as DGR weighs its replay.
+
+    Everything is ``ss-rl-simhold``'s (the pools of states each old head visits itself in MuJoCo, labelled by π before
+    the task) but the weight: (1 − r) · Eq. (13) + r · mean_j (π_j(s) − π_prev_j(s))², r = ``dgr_ratio`` (0.85), as
+    ``ss-rl-jitter-mix`` weighs ``ss-rl-jitter``'s hold: relative to Eq. (13) the hold weighs r / (1 − r) ≈ 5.7 times
+    as much. It asks whether a hold on the right states keeps an old head's return once it is held hard enough
+    (README, *The old heads held on their own simulator paths*).
+    """
+
+    name = "ss-rl-simhold-mix"
+
+    def mix(self, new_loss: torch.Tensor, held: torch.Tensor, pools: int) -> torch.Tensor:
+        return ratio_mix(new_loss, held, pools, self.cfg.baselines.dgr_ratio)
+
+
 class SSRLJitterNoMBTS(SSRLJitter):
     """Variant (not the paper's): ``ss-rl-jitter`` on B_i selected by PCA from D_i alone (no stitching, as ``ss-rl-no-mbts``)."""
 

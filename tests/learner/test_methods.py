@@ -341,13 +341,14 @@ def test_vaehold_variant_keeps_ss_rl_buffer_and_holds_old_heads_on_generated_sta
 
 def test_simhold_diagnostic_holds_old_heads_on_their_own_simulator_paths(bags, tmp_path):
     """ss-rl-simhold: the same B_0 as SS-RL; its pool is the states head 0 visits itself in MuJoCo (from resets no
-    evaluation uses), drawn from π before the task; over task 1 head 0 changes less on its own path than SS-RL's does."""
+    evaluation uses), drawn from π before the task; over task 1 head 0 changes less on its own path than SS-RL's does,
+    and less again under ss-rl-simhold-mix (the same hold at DGR's weight), whose task 0 is ss-rl-simhold's to the bit."""
     from ssrl_core.baselines.replay import SIM_POOL_SEED
     from ssrl_core.continual import _phase_seed
     from ssrl_core.evaluate import visited_states
 
     runs = {}
-    for m in ("ss-rl", "ss-rl-simhold"):
+    for m in ("ss-rl", "ss-rl-simhold", "ss-rl-simhold-mix"):
         ContinualLearner(bags, tmp_path / m, _cfg(m, steps=300, eval_interval=300), progress=False).run()
         runs[m] = [load_checkpoint(tmp_path / m / "checkpoints" / f) for f in ("task0-phase3.pt", "latest.pt")]
     (plain0, _), (held0, held_end) = runs["ss-rl"], runs["ss-rl-simhold"]
@@ -371,3 +372,6 @@ def test_simhold_diagnostic_holds_old_heads_on_their_own_simulator_paths(bags, t
                             - MultiHeadPolicy.from_checkpoint_state(start["policy"])(probe, 0)) ** 2).mean())
                  for m, (start, end) in runs.items()}
     assert moved["ss-rl-simhold"] < 0.7 * moved["ss-rl"], moved
+    assert moved["ss-rl-simhold-mix"] < 0.7 * moved["ss-rl-simhold"], moved
+    mix0 = runs["ss-rl-simhold-mix"][0]["policy"]["weights"]
+    assert all(torch.equal(v, mix0[k]) for k, v in held0["policy"]["weights"].items()), "task 0 has nothing to hold"
