@@ -42,7 +42,7 @@ class TaskContext:
     device: torch.device = torch.device("cpu")
     """Where the learner computes (``obs`` and ``actions`` lie there; the generator draws there)."""
     tasks: tuple[TaskSpec, ...] = ()
-    """The sequence's tasks. No offline method reads them; only the ``ss-rl-simhold`` diagnostic, which rolls old
+    """The sequence's tasks. No offline method reads them; only the ``ss-rl-simhold`` diagnostics, which roll old
     heads out in the simulator."""
 
 

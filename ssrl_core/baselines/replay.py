@@ -46,8 +46,8 @@ ant-dir M-R, head 0 on cheetah-vel M lost as before; its generated states lie no
 holds each old head as ``ss-rl-jitter`` does, at its weight, on the states that head visits itself in MuJoCo, drawn
 again when each task starts: ``ss-rl-pathhold`` (below) reached such states through a learned model and was measured
 about 4 normalised units off head 0's own path on cheetah-vel M, so this row asks whether the hold keeps an old head's
-return when its states are the head's own path exactly (README, *The old heads held on their own simulator paths*). ``ss-rl-simhold-mix`` weighs that hold
-as DGR weighs its replay. Measured since (seeds 0-2): on cheetah-vel M head 0 still loses its return under both (298.4
+return when its states are the head's own path exactly (README, *The old heads held on their own simulator paths*).
+``ss-rl-simhold-mix`` weighs that hold as DGR weighs its replay. Measured since (seeds 0-2): on cheetah-vel M head 0 still loses its return under both (298.4
 and 193.4 of it), while its actions along its own path change a fifth to an eighth as much as under ``ss-rl-vaehold``;
 on ant-dir M-R ``ss-rl-simhold`` forgets resolved less than SS-RL and not less than ``ss-rl-jitter``.
 ``ss-rl-pathhold``, not the paper's either, holds each old head as ``ss-rl-jitter`` does, on the states its own actions
