@@ -330,6 +330,7 @@ def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path, caps
     import time
 
     from ssrl_core.cli import main
+    from ssrl_core.machine import cpu_model
     from ssrl_core.tables import folder_hash
 
     bags = write_task_folder(tmp_path / "cheetah-vel" / "mr", n_tasks=2, episodes=2, length=30)
@@ -337,8 +338,9 @@ def test_a_deadline_starts_only_the_trials_that_can_end_before_it(tmp_path, caps
     results.mkdir()
     for n, t in enumerate(grid("methods", str(bags), "smoke", [5], steps=20)):  # finished trials of another seed
         wall = {"Finetune": 10.0, "EWC": 1e6}.get(t.label)
-        if wall is not None:
-            record = {"key": f"{n:016x}", "data": folder_hash(str(bags)), "config": t.config, "trial_wall_s": wall}
+        if wall is not None:  # on this CPU, as the trial the first call runs will be
+            record = {"key": f"{n:016x}", "data": folder_hash(str(bags)), "config": t.config, "trial_wall_s": wall,
+                      "cpu": cpu_model()}
             (results / f"{n:016x}.json").write_text(json.dumps(record))
     trials = {t.label: t for t in grid("methods", str(bags), "smoke", [0], steps=20)}
     in_an_hour = time.strftime("%H:%M", time.gmtime(time.time() + 3660))
