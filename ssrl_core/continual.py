@@ -323,7 +323,7 @@ class ContinualLearner:
                            obs=o, actions=a, trajectories=self.trajectories[task],
                            generator=generator(self.device, _phase_seed(self.cfg.seed, task, 10 + phase)),
                            seed=_phase_seed(self.cfg.seed, task, phase), max_episode_steps=self.cfg.max_episode_steps,
-                           device=self.device, tasks=tuple(self.sequence[j] for j in range(len(self.sequence))), **extra)
+                           device=self.device, tasks=self.sequence.tasks, **extra)
 
     def _teacher(self, task: int, progress: bool = False) -> Teacher | None:
         """μ_task: the shared cached teacher (sequential) or the one this run trained (joint); None when stopped."""

@@ -399,8 +399,10 @@ class SSRLPathHold(HeldOldHeads):
         self.dynamics = {int(j): dynamics_from_state(d, hidden, self.device) for j, d in state.get("pathhold", {}).items()}
 
 
-SIM_POOL_SEED = 10_000_000
-"""Offset of the reset seeds of ``ss-rl-simhold``'s rollouts: far from every evaluation seed (``seed * 1000 + k``)."""
+def sim_pool_seed(phase_seed: int, task: int) -> int:
+    """Reset seed of the first episode of ``ss-rl-simhold``'s pool for earlier task ``task`` in the phase seeded
+    ``phase_seed`` (``ctx.seed``): offset by 10,000,000, far from every evaluation seed (``seed * 1000 + k``)."""
+    return 10_000_000 + phase_seed * 1_000 + 100 * task
 
 
 class SSRLSimHold(HeldOldHeads):
@@ -438,7 +440,7 @@ class SSRLSimHold(HeldOldHeads):
         previous = ctx.previous
         assert previous is not None and ctx.tasks, "phase 1 passes π before the task and the sequence's tasks"
         raw = visited_states(previous.numpy_head(task), ctx.tasks[task], self.cfg.baselines.generated_pool,
-                             SIM_POOL_SEED + ctx.seed * 1_000 + 100 * task, ctx.max_episode_steps)
+                             sim_pool_seed(ctx.seed, task), ctx.max_episode_steps)
         return label_pool(tensor(previous.normalizers[task](raw), states.device), previous, task)
 
     def state(self) -> dict[str, Any]:

@@ -343,7 +343,7 @@ def test_simhold_diagnostic_holds_old_heads_on_their_own_simulator_paths(bags, t
     """ss-rl-simhold: the same B_0 as SS-RL; its pool is the states head 0 visits itself in MuJoCo (from resets no
     evaluation uses), drawn from π before the task; over task 1 head 0 changes less on its own path than SS-RL's does,
     and less again under ss-rl-simhold-mix (the same hold at DGR's weight), whose task 0 is ss-rl-simhold's to the bit."""
-    from ssrl_core.baselines.replay import SIM_POOL_SEED
+    from ssrl_core.baselines.replay import sim_pool_seed
     from ssrl_core.continual import _phase_seed
     from ssrl_core.evaluate import visited_states
 
@@ -359,7 +359,7 @@ def test_simhold_diagnostic_holds_old_heads_on_their_own_simulator_paths(bags, t
     head0 = MultiHeadPolicy.from_checkpoint_state(held0["policy"])
     task0 = learner.sequence[0]
     n = cfg.baselines.generated_pool
-    seed = SIM_POOL_SEED + _phase_seed(cfg.seed, 1, 1) * 1_000
+    seed = sim_pool_seed(_phase_seed(cfg.seed, 1, 1), 0)  # head 0's pool when task 1 starts
     path = visited_states(head0.numpy_head(0), task0, n, seed, cfg.max_episode_steps)
     assert path.shape == (n, head0.obs_dim) and len(np.unique(path, axis=0)) > n // 2, "the head moves the robot"
     again = visited_states(head0.numpy_head(0), task0, n, seed, cfg.max_episode_steps)
